@@ -1,0 +1,137 @@
+"""Rule tests on hand-made positions (no engine involved)."""
+
+import numpy as np
+import pytest
+
+from irmarl.config import SnowdriftConfig, StagHuntConfig
+from irmarl.constants import EAST, NORTH, SOUTH, STAY, WEST
+from irmarl.rules import GameState, SnowdriftGame, StagHuntGame, check_actions, move_robots
+
+
+def state(robots, items, max_alive=None):
+    robots = np.array([robots], dtype=np.int64)
+    items = np.array([items], dtype=np.int64).reshape(1, -1, 2)
+    return GameState(robots, items, np.ones(items.shape[:2], bool), np.zeros(1, np.int64))
+
+
+def test_move_one_cell_each_direction():
+    cells = np.array([[[3, 3]]])
+    for action, expected in [(STAY, [3, 3]), (NORTH, [2, 3]), (SOUTH, [4, 3]), (EAST, [3, 4]), (WEST, [3, 2])]:
+        assert move_robots(cells, np.array([[action]]), 8, 8)[0, 0].tolist() == expected
+
+
+def test_walls_block():
+    cells = np.array([[[0, 0], [7, 7]]])
+    out = move_robots(cells, np.array([[NORTH, EAST]]), 8, 8)
+    assert out.tolist() == cells.tolist()
+    out = move_robots(cells, np.array([[WEST, SOUTH]]), 8, 8)
+    assert out.tolist() == cells.tolist()
+
+
+def test_robots_never_share_or_swap():
+    # into an occupied cell, a swap, and two robots into one free cell: all refused
+    cells = np.array([[[0, 0], [0, 1], [2, 2], [2, 4], [5, 5], [5, 6]]])
+    acts = np.array([[EAST, STAY, EAST, WEST, EAST, WEST]])
+    assert move_robots(cells, acts, 8, 8).tolist() == cells.tolist()
+
+
+def test_free_moves_go_through():
+    cells = np.array([[[0, 0], [0, 2]]])
+    out = move_robots(cells, np.array([[EAST, EAST]]), 8, 8)
+    assert out[0].tolist() == [[0, 1], [0, 3]]
+
+
+def test_random_moves_keep_cells_distinct():
+    rng = np.random.default_rng(0)
+    game = SnowdriftGame(SnowdriftConfig(num_robots=8, height=5, width=5, num_piles=3))
+    s = game.reset(rng, 64)
+    for _ in range(50):
+        new = move_robots(s.robot_cells, rng.integers(0, 5, (64, 8)), 5, 5)
+        assert (np.abs(new - s.robot_cells).sum(-1) <= 1).all()
+        flat = new[..., 0] * 5 + new[..., 1]
+        assert all(len(set(row)) == 8 for row in flat)
+        s.robot_cells = new
+
+
+def test_clearing_pays_b_to_all_and_costs_clearer_c():
+    game = SnowdriftGame(SnowdriftConfig(num_robots=3, num_piles=2, benefit=6.0, cost=4.0))
+    s = state([[0, 0], [1, 1], [2, 2]], [[1, 2], [5, 5]])
+    out = game.resolve(s, np.array([[[0, 0], [1, 2], [2, 2]]]))
+    assert out.rewards[0].tolist() == [6.0, 2.0, 6.0]
+    assert out.events["cleared"][0].tolist() == [0, 1, 0]
+    assert out.reward_terms["benefit"][0].tolist() == [6.0] * 3
+    assert out.reward_terms["cost"][0].tolist() == [0.0, -4.0, 0.0]
+    assert s.item_alive[0].tolist() == [False, True]
+    # a cleared pile pays nothing again
+    out = game.resolve(s, np.array([[[0, 0], [1, 2], [2, 2]]]))
+    assert out.rewards[0].tolist() == [0.0] * 3
+
+
+def test_shared_cell_splits_cost():
+    game = SnowdriftGame(SnowdriftConfig(num_robots=2, num_piles=1, benefit=6.0, cost=4.0))
+    s = state([[0, 0], [0, 2]], [[0, 1]])
+    out = game.resolve(s, np.array([[[0, 1], [0, 1]]]))
+    assert out.rewards[0].tolist() == [4.0, 4.0]
+
+
+def test_nothing_cleared_means_zero_return():
+    game = SnowdriftGame(SnowdriftConfig(max_steps=10))
+    rng = np.random.default_rng(1)
+    s = game.reset(rng)
+    total = np.zeros(4)
+    for _ in range(10):  # everyone stays: no pile is ever cleared
+        out = game.resolve(s, s.robot_cells.copy())
+        total += out.rewards[0]
+    assert total.tolist() == [0.0] * 4
+    assert out.truncated[0] and not out.terminated[0]
+
+
+def test_termination_when_all_cleared_not_truncation():
+    game = SnowdriftGame(SnowdriftConfig(num_robots=1, num_piles=1, max_steps=1))
+    s = state([[0, 0]], [[0, 1]])
+    out = game.resolve(s, np.array([[[0, 1]]]))
+    assert out.terminated[0] and not out.truncated[0]  # even on the last allowed step
+
+
+def test_truncation_at_step_limit():
+    game = SnowdriftGame(SnowdriftConfig(num_robots=1, num_piles=1, max_steps=3))
+    s = state([[0, 0]], [[5, 5]])
+    flags = [game.resolve(s, s.robot_cells.copy()).truncated[0] for _ in range(3)]
+    assert flags == [False, False, True]
+
+
+def test_stag_needs_two_hunters_and_splits():
+    cfg = StagHuntConfig(num_robots=3, num_hares=0, num_stags=1, stag_reward=10.0)
+    game = StagHuntGame(cfg)
+    s = state([[0, 0], [4, 4], [4, 0]], [[2, 2]])
+    out = game.resolve(s, np.array([[[2, 2], [4, 4], [4, 0]]]))  # one hunter on the stag
+    assert out.rewards[0].tolist() == [0.0, 0.0, 0.0] and s.item_alive[0, 0]
+    out = game.resolve(s, np.array([[[2, 2], [2, 3], [4, 0]]]))  # a second one next to it
+    assert out.rewards[0].tolist() == [5.0, 5.0, 0.0]
+    assert out.events["stags"][0].tolist() == [1, 1, 0]
+    assert not s.item_alive[0, 0] and out.terminated[0]
+
+
+def test_stag_split_three_ways_and_reach_zero():
+    game = StagHuntGame(StagHuntConfig(num_robots=3, num_hares=0, num_stags=1, stag_reward=9.0))
+    s = state([[0, 0], [0, 1], [0, 2]], [[1, 1]])
+    out = game.resolve(s, np.array([[[1, 0], [1, 1], [1, 2]]]))
+    assert out.rewards[0].tolist() == [3.0, 3.0, 3.0]
+    on_only = StagHuntGame(StagHuntConfig(num_robots=2, num_hares=0, num_stags=1, stag_reach=0))
+    s = state([[0, 0], [0, 2]], [[0, 1]])
+    assert on_only.resolve(s, np.array([[[0, 0], [0, 2]]])).rewards.sum() == 0.0
+
+
+def test_hare_pays_its_catcher_only():
+    game = StagHuntGame(StagHuntConfig(num_robots=2, num_hares=1, num_stags=1, hare_reward=1.0))
+    s = state([[0, 0], [4, 4]], [[0, 1], [3, 0]])
+    out = game.resolve(s, np.array([[[0, 1], [4, 4]]]))
+    assert out.rewards[0].tolist() == [1.0, 0.0]
+    assert out.events["hares"][0].tolist() == [1, 0]
+    assert s.item_alive[0].tolist() == [False, True] and not out.terminated[0]
+
+
+@pytest.mark.parametrize("bad", [np.array([[5]]), np.array([[-1]]), np.array([[0.5]]), np.array([[0, 1]])])
+def test_bad_actions_are_refused(bad):
+    with pytest.raises(ValueError, match="actions"):
+        check_actions(bad, (1, 1))
