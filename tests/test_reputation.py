@@ -1,0 +1,114 @@
+"""Reward transforms and norms, pinned by reductions and hand-computed cases."""
+
+import numpy as np
+import pytest
+
+from irmarl.reputation import Interactions, initial_reputations, make_norm, rescale_rewards
+
+R = np.array([[6.0, 2.0, 6.0, 0.0]])
+
+
+def test_selfish_is_identity():
+    assert np.array_equal(rescale_rewards(R, np.zeros_like(R), 1.0, "selfish"), R)
+
+
+def test_willis_hand_computed():
+    # s = 2, N = 4: (2 R_i + sum_others) / 5
+    out = rescale_rewards(R, np.zeros_like(R), 2.0, "willis")
+    total = R.sum()
+    expected = (2 * R + (total - R)) / 5
+    assert np.allclose(out, expected)
+    assert np.allclose(out[0, 1], (4 + 12) / 5)
+
+
+def test_reputation_reduces_to_willis_when_all_good():
+    for s in (0.5, 1.0, 3.0):
+        good = np.ones_like(R)
+        assert np.allclose(rescale_rewards(R, good, s, "reputation"), rescale_rewards(R, good, s, "willis"))
+
+
+def test_s1_all_good_is_equal_sharing():
+    out = rescale_rewards(R, np.ones_like(R), 1.0, "reputation")
+    assert np.allclose(out, R.mean())
+
+
+def test_reputation_all_bad_is_selfish():
+    assert np.allclose(rescale_rewards(R, np.zeros_like(R), 1.0, "reputation"), R)
+
+
+def test_only_other_good_robots_count():
+    # robot 1 is good only; robot 0 sees (1*6 + 1*2) / (1 + 1) = 4, robot 1 (no good others) keeps 2
+    reps = np.array([[0.0, 1.0, 0.0, 0.0]])
+    out = rescale_rewards(R, reps, 1.0, "reputation")
+    assert np.allclose(out, [[4.0, 2.0, 4.0, 1.0]])
+
+
+def test_two_robots_hand_computed():
+    r = np.array([[3.0, -1.0]])
+    assert np.allclose(rescale_rewards(r, np.array([[1.0, 1.0]]), 1.0, "reputation"), [[1.0, 1.0]])
+    assert np.allclose(rescale_rewards(r, np.array([[1.0, 0.0]]), 1.0, "reputation"), [[3.0, 1.0]])
+    assert np.allclose(rescale_rewards(r, np.array([[1.0, 1.0]]), 3.0, "reputation"), [[2.0, 0.0]])
+
+
+def test_continuous_reputation_interpolates():
+    r = np.array([[4.0, 0.0]])
+    out = rescale_rewards(r, np.array([[0.5, 0.5]]), 1.0, "reputation")
+    assert np.allclose(out, [[4.0 / 1.5, 2.0 / 1.5]])
+
+
+def test_batched_shapes():
+    rewards = np.random.default_rng(0).normal(size=(7, 3, 5))
+    reps = np.random.default_rng(1).random((7, 3, 5))
+    assert rescale_rewards(rewards, reps, 1.0, "reputation").shape == (7, 3, 5)
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError, match="transform"):
+        rescale_rewards(R, R, 1.0, "altruist")
+    with pytest.raises(ValueError, match="selfishness"):
+        rescale_rewards(R, R, 0.0, "willis")
+    with pytest.raises(ValueError, match="norm"):
+        make_norm("golden_rule")
+
+
+def data(coop, previous=None, episodes=1):
+    coop = np.array(coop, dtype=float)
+    previous = np.ones_like(coop) if previous is None else np.array(previous, dtype=float)
+    return Interactions("snowdrift", coop, {"cleared": coop}, coop, np.full(len(coop), episodes), previous)
+
+
+def test_threshold_norm():
+    assert make_norm("threshold", 1)(data([[0, 1, 3, 0]])).tolist() == [[0, 1, 1, 0]]
+    assert make_norm("threshold", 2)(data([[0, 1, 3, 0]])).tolist() == [[0, 0, 1, 0]]
+    # batch period: acts are per episode
+    assert make_norm("threshold", 1)(data([[0, 2, 4, 1]], episodes=2)).tolist() == [[0, 1, 1, 0]]
+
+
+def test_image_scoring_is_relative_to_the_group():
+    # group mean is 1 clear per robot
+    assert make_norm("image_scoring", 1.0)(data([[0, 1, 3, 0]])).tolist() == [[0, 1, 1, 0]]
+    assert make_norm("image_scoring", 2.0)(data([[0, 1, 3, 0]])).tolist() == [[0, 0, 1, 0]]
+    assert make_norm("image_scoring", 1.0)(data([[0, 0, 0, 0]])).tolist() == [[0, 0, 0, 0]]
+
+
+def test_stern_judging_depends_on_recipients():
+    coop = [[1, 0, 1, 0]]
+    assert make_norm("stern_judging")(data(coop, [[1, 1, 1, 1]])).tolist() == [[1, 0, 1, 0]]
+    assert make_norm("stern_judging")(data(coop, [[0, 0, 0, 0]])).tolist() == [[0, 1, 0, 1]]
+    assert make_norm("simple_standing")(data(coop, [[0, 0, 0, 0]])).tolist() == [[1, 1, 1, 1]]
+    assert make_norm("simple_standing")(data(coop, [[1, 1, 1, 1]])).tolist() == [[1, 0, 1, 0]]
+
+
+def test_continuous_norm_in_unit_interval():
+    out = make_norm("continuous", 2)(data([[0, 1, 3, 2]]))
+    assert np.allclose(out, [[0, 0.5, 1, 1]])
+
+
+def test_initial_reputations():
+    rng = np.random.default_rng(0)
+    assert initial_reputations("good", (2, 3), rng).min() == 1
+    assert initial_reputations("bad", (2, 3), rng).max() == 0
+    r = initial_reputations("random", (1000,), rng)
+    assert set(np.unique(r)) == {0.0, 1.0} and 0.4 < r.mean() < 0.6
+    with pytest.raises(ValueError, match="initial_reputation"):
+        initial_reputations("saint", (2,), rng)
