@@ -31,4 +31,4 @@ MOTOR_STALL_TORQUE = 1.5  # N m, Dynamixel XL430-W250 at 12 V
 # --- Physics timing -------------------------------------------------------------
 PHYSICS_TIMESTEP = 0.005  # s
 CONTROL_SUBSTEPS = 10  # physics steps per low-level controller update (20 Hz)
-CONTROL_PERIOD = 2.0  # s of simulated time per grid action
+CONTROL_PERIOD = 2.4  # s per grid action; worst case (90 deg turn + one cell) settles in ~2.1 s

@@ -56,6 +56,7 @@ class IRMarlEnv(ParallelEnv):
         self._act_space = spaces.Discrete(NUM_ACTIONS)
         self.reputations = np.ones(config.num_robots, dtype=np.float32)
         self._rng = np.random.default_rng()
+        self._heading_rng = np.random.default_rng()  # separate, so both backends lay out alike
         self.state = None
         self._world = None  # PhysicsWorld: simulated (physics) or drawn (grid)
         self._renderer = None
@@ -111,10 +112,11 @@ class IRMarlEnv(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
+            self._heading_rng = np.random.default_rng([seed, 1])
         self.state = self.game.reset(self._rng, 1)
         self.agents = list(self.possible_agents)
         if self.backend == "physics":
-            headings = self._rng.uniform(-np.pi, np.pi, self.config.num_robots)
+            headings = self._heading_rng.uniform(-np.pi, np.pi, self.config.num_robots)
             self._world.reset(self.state.robot_cells[0], self.state.item_cells[0], headings)
         infos = {a: {"cell": tuple(int(v) for v in self.state.robot_cells[0, i])}
                  for i, a in enumerate(self.agents)}

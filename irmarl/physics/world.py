@@ -1,0 +1,197 @@
+"""The compiled MuJoCo world of one game and the loop that drives robots cell to cell.
+
+The model is built and compiled once; every index the hot loop needs is
+resolved at construction into numpy arrays, so a control tick is a handful of
+vectorized numpy operations plus one ``mj_step(nstep=control_substeps)``.
+Robots move only through their wheel actuators: qpos is written at reset (and
+by the visualisation-only :meth:`PhysicsWorld.set_robot_cells_for_render`),
+never during an episode.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import mujoco
+import numpy as np
+
+from irmarl.config import WorldConfig
+from irmarl.geometry import cell_to_xy, xy_to_cell
+from irmarl.physics import controller
+from irmarl.physics.scene import build_scene, item_namespace, robot_namespace
+
+
+class PhysicsError(RuntimeError):
+    """The simulation diverged (NaN state or a MuJoCo warning) during :meth:`PhysicsWorld.drive`."""
+
+
+def _heading_quats(headings: np.ndarray) -> np.ndarray:
+    """(w, x, y, z) quaternions of yaw rotations, shape (N, 4)."""
+    half = 0.5 * np.asarray(headings, dtype=np.float64)
+    quats = np.zeros((half.shape[0], 4))
+    quats[:, 0], quats[:, 3] = np.cos(half), np.sin(half)
+    return quats
+
+
+class PhysicsWorld:
+    """N TurtleBot3 Burgers and the game's items on an H x W cell arena."""
+
+    def __init__(self, config: WorldConfig, item_kinds: Sequence[str]):
+        self.config = config
+        self.item_kinds = tuple(item_kinds)
+        root = build_scene(config, self.item_kinds)
+        self.model = mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
+        self.data = mujoco.MjData(self.model)
+        self.num_robots = config.num_robots
+        self._resolve_indices()
+        self.last_wheel_commands = np.zeros((self.num_robots, 2))
+        self.control_steps = 0
+        """Number of drive() calls since the last reset (the grid step count)."""
+
+    # --- construction ---------------------------------------------------------------
+    def _resolve_indices(self) -> None:
+        m, n = self.model, self.num_robots
+        qpos_adr = np.empty(n, dtype=np.int64)
+        self._robot_of_qpos = np.full(m.nq, -1, dtype=np.int64)
+        self._robot_of_dof = np.full(m.nv, -1, dtype=np.int64)
+        self._robot_of_actuator = np.full(m.nu, -1, dtype=np.int64)
+        self._free_dof = np.empty(n, dtype=np.int64)
+        wheel_dof = np.empty((n, 2), dtype=np.int64)
+        self._actuator_ids = np.empty((n, 2), dtype=np.int64)
+        for i in range(n):
+            ns = robot_namespace(i)
+            free = m.joint(f"{ns}/root/")
+            qpos_adr[i], self._free_dof[i] = free.qposadr[0], free.dofadr[0]
+            for side, name in enumerate(("wheel_left", "wheel_right")):
+                wheel_dof[i, side] = m.joint(f"{ns}/{name}").dofadr[0]
+                self._actuator_ids[i, side] = m.actuator(f"{ns}/{name}").id
+            frame = m.body(f"{ns}/").id
+            in_robot = np.flatnonzero(m.body_rootid == frame)
+            for joint in np.flatnonzero(np.isin(m.jnt_bodyid, in_robot)):
+                width_q = {0: 7, 1: 4}.get(int(m.jnt_type[joint]), 1)
+                width_v = {0: 6, 1: 3}.get(int(m.jnt_type[joint]), 1)
+                self._robot_of_qpos[m.jnt_qposadr[joint]:m.jnt_qposadr[joint] + width_q] = i
+                self._robot_of_dof[m.jnt_dofadr[joint]:m.jnt_dofadr[joint] + width_v] = i
+            self._robot_of_actuator[self._actuator_ids[i]] = i
+        self._qpos_adr = qpos_adr
+        self._xy_idx = qpos_adr[:, None] + np.arange(2)
+        self._quat_idx = qpos_adr[:, None] + np.arange(3, 7)
+        self._pose_qpos_idx = qpos_adr[:, None] + np.arange(7)
+        self._wheel_dof = wheel_dof
+        self._left_ids, self._right_ids = self._actuator_ids[:, 0].copy(), self._actuator_ids[:, 1].copy()
+        self._ang_speed_dof = self._free_dof + 5  # world-frame yaw rate of the free joint
+
+        self._item_body = np.array([m.body(f"{item_namespace(j)}/").id for j in range(len(self.item_kinds))],
+                                   dtype=np.int64)
+        item_root = m.body_rootid[m.geom_bodyid]
+        self._item_geoms = [np.flatnonzero(item_root == body) for body in self._item_body]
+        self._item_rgba = [m.geom_rgba[geoms].copy() for geoms in self._item_geoms]
+        self._visible = np.ones(len(self.item_kinds), dtype=bool)
+
+    # --- episode ----------------------------------------------------------------------
+    def reset(self, robot_cells: np.ndarray, item_cells: np.ndarray, headings: np.ndarray | None = None) -> None:
+        """Start an episode: robots at rest on their cell centres (heading 0 = east unless
+        given), items on theirs and visible again."""
+        m, d, cfg = self.model, self.data, self.config
+        robot_cells = np.asarray(robot_cells, dtype=np.int64).reshape(self.num_robots, 2)
+        item_cells = np.asarray(item_cells, dtype=np.int64).reshape(len(self.item_kinds), 2)
+        mujoco.mj_resetData(m, d)
+        self._place_robots(robot_cells, headings)
+        if len(self.item_kinds):
+            m.body_pos[self._item_body, :2] = cell_to_xy(item_cells, cfg.height, cfg.width)
+            m.body_pos[self._item_body, 2] = 0.0
+        for j in range(len(self.item_kinds)):
+            m.geom_rgba[self._item_geoms[j]] = self._item_rgba[j]
+        self._visible[:] = True
+        self.last_wheel_commands[:] = 0.0
+        self.control_steps = 0
+        mujoco.mj_forward(m, d)
+
+    def _place_robots(self, cells: np.ndarray, headings: np.ndarray | None) -> None:
+        cfg = self.config
+        headings = np.zeros(self.num_robots) if headings is None else np.asarray(headings, dtype=np.float64)
+        pose = np.zeros((self.num_robots, 7))
+        pose[:, :2] = cell_to_xy(cells, cfg.height, cfg.width)
+        pose[:, 3:] = _heading_quats(headings.reshape(self.num_robots))
+        self.data.qpos[self._pose_qpos_idx] = pose
+
+    def drive(self, target_cells: np.ndarray) -> np.ndarray:
+        """Run one control period toward ``target_cells`` (N, 2) and return the cells (N, 2)
+        the robots really ended in (nearest cell centre of their poses)."""
+        m, d, cfg = self.model, self.data, self.config
+        targets_xy = cell_to_xy(np.asarray(target_cells), cfg.height, cfg.width).astype(np.float64)
+        qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
+        xy_idx, quat_idx, left_ids, right_ids = self._xy_idx, self._quat_idx, self._left_ids, self._right_ids
+        nstep = cfg.control_substeps
+        self._warnings_at_drive = d.warning.number.copy()
+        warnings_before = self._warnings_at_drive.sum()
+        self.control_steps += 1
+        poses = np.empty((self.num_robots, 3))
+        for tick in range(cfg.control_ticks):
+            poses[:, :2] = qpos[xy_idx]
+            poses[:, 2] = controller.yaw_from_quat(qpos[quat_idx])
+            v, w = controller.pursuit(poses, targets_xy)
+            left, right = controller.wheel_speeds(v, w)
+            ctrl[left_ids] = left
+            ctrl[right_ids] = right
+            mujoco.mj_step(m, d, nstep=nstep)
+            if d.warning.number.sum() != warnings_before or not math.isfinite(qpos.sum() + qvel.sum()):
+                raise PhysicsError(self._diagnose(tick))
+        self.last_wheel_commands[:, 0], self.last_wheel_commands[:, 1] = left, right
+        return self.cells()
+
+    def _diagnose(self, tick: int) -> str:
+        """Name the control step, tick and (when it can be told) the robot that diverged."""
+        d = self.data
+        where = f"control step {self.control_steps} (tick {tick + 1}/{self.config.control_ticks})"
+        bad_q = np.flatnonzero(~np.isfinite(d.qpos))
+        bad_v = np.flatnonzero(~np.isfinite(d.qvel))
+        robots = set(self._robot_of_qpos[bad_q]) | set(self._robot_of_dof[bad_v])
+        warned = []
+        owners = {"mjWARN_BADQPOS": self._robot_of_qpos, "mjWARN_BADQVEL": self._robot_of_dof,
+                  "mjWARN_BADQACC": self._robot_of_dof, "mjWARN_BADCTRL": self._robot_of_actuator}
+        for index in np.flatnonzero(d.warning.number > self._warnings_at_drive):
+            name = mujoco.mjtWarning(int(index)).name
+            info = int(d.warning[index].lastinfo)
+            warned.append(name)
+            owner = owners.get(name)
+            if owner is not None and 0 <= info < owner.shape[0]:
+                robots.add(owner[info])
+        named = sorted(f"robot_{i}" for i in robots if i >= 0)
+        who = ", ".join(named) if named else "no single robot"
+        return f"physics diverged at {where}: {who}; MuJoCo warnings: {', '.join(warned) or 'none (NaN state)'}"
+
+    # --- items --------------------------------------------------------------------------
+    def hide_item(self, index: int) -> None:
+        """Take a cleared pile / caught prey out of sight (alpha 0; items never collide)."""
+        self.model.geom_rgba[self._item_geoms[index], 3] = 0.0
+        self._visible[index] = False
+
+    def item_visible(self, index: int) -> bool:
+        return bool(self._visible[index])
+
+    # --- state readout ------------------------------------------------------------------
+    def poses(self) -> np.ndarray:
+        """World (x, y, yaw) of each robot, shape (N, 3); yaw 0 faces east, CCW positive."""
+        qpos = self.data.qpos
+        return np.column_stack([qpos[self._xy_idx], controller.yaw_from_quat(qpos[self._quat_idx])])
+
+    def cells(self) -> np.ndarray:
+        """The cell (row, col) each robot's base is nearest to, shape (N, 2)."""
+        return xy_to_cell(self.data.qpos[self._xy_idx], self.config.height, self.config.width)
+
+    def wheel_speeds(self) -> np.ndarray:
+        """Measured wheel joint velocities (left, right) [rad/s], shape (N, 2)."""
+        return self.data.qvel[self._wheel_dof]
+
+    def yaw_rates(self) -> np.ndarray:
+        """Measured world-frame yaw rate [rad/s] of each robot, shape (N,)."""
+        return self.data.qvel[self._ang_speed_dof]
+
+    def set_robot_cells_for_render(self, cells: np.ndarray, headings: np.ndarray | None = None) -> None:
+        """Visualisation only (the grid backend draws its state with this): put the robots on
+        ``cells`` kinematically, at rest. The physics backend never moves robots this way."""
+        self._place_robots(np.asarray(cells, dtype=np.int64).reshape(self.num_robots, 2), headings)
+        self.data.qvel[:] = 0.0
+        mujoco.mj_forward(self.model, self.data)

@@ -1,0 +1,144 @@
+"""PhysicsWorld: walls and robots are solid, items hide, divergence is reported, runs repeat."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from irmarl import constants as C
+from irmarl.config import SnowdriftConfig, StagHuntConfig
+from irmarl.geometry import arena_half_extents, cell_to_xy
+from irmarl.physics.world import PhysicsError, PhysicsWorld
+
+CONFIG = SnowdriftConfig(num_robots=2, num_piles=2, height=5, width=5)
+ITEMS = np.array([[4, 0], [4, 4]])
+TICK = CONFIG.physics_timestep * CONFIG.control_substeps
+
+
+@pytest.fixture(scope="module")
+def world() -> PhysicsWorld:
+    return PhysicsWorld(CONFIG, ["pile", "pile"])
+
+
+@pytest.fixture(scope="module")
+def tick_world() -> PhysicsWorld:
+    """Same scene, one controller tick per drive() call, to watch a motion as it happens."""
+    return PhysicsWorld(CONFIG.replace(control_period=TICK), ["pile", "pile"])
+
+
+def _inside_arena(world: PhysicsWorld) -> bool:
+    half_x, half_y = arena_half_extents(CONFIG.height, CONFIG.width)
+    xy = world.data.xipos[world.model.body("robot_0/base").id, :2]  # footprint centre
+    return bool(abs(xy[0]) < half_x and abs(xy[1]) < half_y)
+
+
+def test_blocked_robot_holds_its_cell(world: PhysicsWorld) -> None:
+    start = np.array([[0, 2], [4, 2]])
+    world.reset(start, ITEMS, headings=np.array([0.5 * np.pi, 0.0]))
+    for _ in range(3):
+        np.testing.assert_array_equal(world.drive(start), start)  # the rule refused the move north
+    assert np.linalg.norm(world.poses()[:, :2] - cell_to_xy(start, CONFIG.height, CONFIG.width), axis=1).max() < 0.01
+
+
+def test_wall_stops_a_robot_driving_out(world: PhysicsWorld) -> None:
+    start = np.array([[0, 2], [4, 2]])
+    outside = np.array([[-1, 2], [4, 2]])  # north of the northern wall
+    world.reset(start, ITEMS, headings=np.array([0.5 * np.pi, 0.0]))
+    for _ in range(3):
+        cells = world.drive(outside)
+        assert _inside_arena(world)
+    np.testing.assert_array_equal(cells, start)
+    half_y = arena_half_extents(CONFIG.height, CONFIG.width)[1]
+    assert world.poses()[0, 1] > half_y - C.CELL_SIZE / 2  # it did push north, up to the wall
+
+
+def test_robots_do_not_pass_through_each_other(tick_world: PhysicsWorld) -> None:
+    world = tick_world
+    start = np.array([[2, 1], [2, 2]])
+    world.reset(start, ITEMS)
+    bases = [world.model.body(f"robot_{i}/base").id for i in range(2)]
+    closest = np.inf
+    for _ in range(2 * CONFIG.control_ticks):
+        world.drive(start[::-1])  # each robot's target is the other's cell
+        centres = world.data.xipos[bases, :2]
+        assert centres[0, 0] < centres[1, 0]  # x order preserved
+        closest = min(closest, float(np.linalg.norm(centres[0] - centres[1])))
+    assert closest > 0.12
+
+
+def test_hide_item_and_reset_restores(world: PhysicsWorld) -> None:
+    world.reset(np.array([[0, 0], [0, 4]]), ITEMS)
+    geoms = world._item_geoms[1]
+    visible_rgba = world.model.geom_rgba[geoms].copy()
+    assert (visible_rgba[:, 3] > 0).all()
+    world.hide_item(1)
+    assert (world.model.geom_rgba[geoms, 3] == 0).all() and not world.item_visible(1)
+    assert (world.model.geom_rgba[world._item_geoms[0], 3] > 0).all()
+    assert not world.model.geom_contype[geoms].any() and not world.model.geom_conaffinity[geoms].any()
+    world.reset(np.array([[0, 0], [0, 4]]), ITEMS)
+    np.testing.assert_array_equal(world.model.geom_rgba[geoms], visible_rgba)
+    assert world.item_visible(1)
+
+
+def test_items_sit_on_their_cells(world: PhysicsWorld) -> None:
+    world.reset(np.array([[0, 0], [0, 4]]), ITEMS)
+    frames = [world.model.body(f"item_{j}/").id for j in range(2)]
+    np.testing.assert_allclose(world.data.xpos[frames, :2], cell_to_xy(ITEMS, CONFIG.height, CONFIG.width))
+
+
+@pytest.mark.parametrize("field", ["qvel", "qpos"])
+def test_nan_raises_physics_error_naming_the_robot(world: PhysicsWorld, field: str) -> None:
+    world.reset(np.array([[0, 0], [0, 4]]), ITEMS)
+    world.drive(np.array([[0, 1], [0, 4]]))
+    adr = world.model.joint("robot_1/wheel_left")
+    getattr(world.data, field)[adr.dofadr[0] if field == "qvel" else adr.qposadr[0]] = np.nan
+    with pytest.raises(PhysicsError, match=r"control step 2 .*robot_1"):
+        world.drive(np.array([[0, 1], [0, 4]]))
+
+
+def test_same_inputs_give_identical_poses(world: PhysicsWorld) -> None:
+    start, headings = np.array([[1, 1], [3, 3]]), np.array([0.3, -2.0])
+    plan = [np.array([[1, 2], [3, 2]]), np.array([[2, 2], [2, 2]]), np.array([[2, 1], [2, 3]])]
+
+    def run() -> np.ndarray:
+        world.reset(start, ITEMS, headings=headings)
+        return np.stack([world.drive(target) for target in plan]), world.poses(), world.data.qpos.copy()
+
+    first, second = run(), run()
+    for a, b in zip(first, second):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_reset_headings_and_readouts(world: PhysicsWorld) -> None:
+    world.reset(np.array([[0, 0], [4, 4]]), ITEMS, headings=np.array([0.5 * np.pi, -np.pi / 4]))
+    poses = world.poses()
+    np.testing.assert_allclose(poses[:, 2], [0.5 * np.pi, -np.pi / 4], atol=1e-12)
+    np.testing.assert_allclose(poses[:, :2], cell_to_xy(np.array([[0, 0], [4, 4]]), 5, 5))
+    assert world.wheel_speeds().shape == (2, 2) and world.last_wheel_commands.shape == (2, 2)
+    world.drive(np.array([[0, 1], [4, 4]]))
+    assert world.control_steps == 1
+
+
+def test_set_robot_cells_for_render_is_kinematic(world: PhysicsWorld) -> None:
+    world.reset(np.array([[0, 0], [4, 4]]), ITEMS)
+    world.set_robot_cells_for_render(np.array([[2, 2], [3, 1]]), headings=np.array([np.pi / 2, 0.0]))
+    np.testing.assert_allclose(world.poses()[:, :2], cell_to_xy(np.array([[2, 2], [3, 1]]), 5, 5))
+    np.testing.assert_array_equal(world.cells(), [[2, 2], [3, 1]])
+
+
+def test_staghunt_world_runs_a_step() -> None:
+    config = StagHuntConfig()
+    world = PhysicsWorld(config, ["hare"] * 4 + ["stag"] * 2)
+    robots = np.array([[0, 0], [0, 4], [4, 0], [4, 4]])
+    items = np.array([[1, 1], [1, 3], [3, 1], [3, 3], [2, 2], [2, 0]])
+    world.reset(robots, items)
+    np.testing.assert_array_equal(world.drive(robots + [[1, 0], [0, -1], [-1, 0], [0, -1]]),
+                                  [[1, 0], [0, 3], [3, 0], [4, 3]])
+
+
+def test_benchmark_helper_reports_overhead() -> None:
+    from irmarl.physics.bench_util import time_drive_vs_bare
+
+    result = time_drive_vs_bare(CONFIG, ["pile", "pile"], n_steps=1, repeats=1)
+    assert result["substeps_per_step"] == CONFIG.control_ticks * CONFIG.control_substeps
+    assert result["ratio"] > 0.5 and result["mj_step_us"] > 0
