@@ -38,6 +38,8 @@ COOP_EVENT = {"snowdrift": "cleared", "staghunt": "stags"}
 class Args:
     name: str = "ssg_irppo"
     """Run name: results go to <runs_dir>/<name>/seed<seed>/."""
+    game: str = "snowdrift"
+    """Game: snowdrift (ssg) or staghunt (ssh); its fields come from the config's [env] table."""
     seed: int = 1
     """Seeds the environments, the reputations and torch."""
     runs_dir: str = "runs"
@@ -246,7 +248,7 @@ def gini(values: np.ndarray) -> float:
 def summarize(records: list[dict], num_items: int, coop_event: str) -> dict[str, float]:
     """Metrics over the episodes finished in one iteration."""
     if not records:
-        return {}
+        return {}  # the trainer fills the same keys with NaN
     raw = np.concatenate([r["raw"] for r in records])
     scaled = np.concatenate([r["scaled"] for r in records])
     events = {k: np.concatenate([r["events"][k] for r in records]) for k in records[0]["events"]}
@@ -413,7 +415,10 @@ class Trainer:
         # ---- 4. Metrics
         self.iteration += 1
         metrics = {"iteration": float(self.iteration), "global_step": float(self.global_step)}
-        metrics.update(summarize(self.tracker.finished, self.num_items, self.coop_event))
+        summary = summarize(self.tracker.finished, self.num_items, self.coop_event)
+        if not summary:  # no episode ended this iteration (rollouts shorter than episodes)
+            summary = dict.fromkeys(summarize(self._dummy_records(), self.num_items, self.coop_event), math.nan)
+        metrics.update(summary)
         self.tracker.finished.clear()
         metrics["step_reward"] = raw_sum / (self.batch_size * n)
         metrics["reputation_in_force"] = reps_sum / t_len
@@ -421,6 +426,12 @@ class Trainer:
         metrics["lr"] = self.optimizer.param_groups[0]["lr"]
         metrics["sps"] = self.batch_size / (time.perf_counter() - start)
         return metrics
+
+    def _dummy_records(self) -> list[dict]:
+        n = self.env_config.num_robots
+        z = np.zeros((1, n))
+        return [{"raw": z, "scaled": z, "events": {k: z for k in self.env.game.event_names},
+                 "length": np.zeros(1), "reputations": z}]
 
     # --- checkpoints ---------------------------------------------------------------
     def state_dict(self) -> dict:

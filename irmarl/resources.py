@@ -25,3 +25,15 @@ def robot_xml(name: str = "turtlebot3_burger") -> Path:
 
 def asset_xml(name: str) -> Path:
     return data_root() / "assets" / f"{name}.xml"
+
+
+def train_config(name: str) -> Path:
+    """A shipped training config by name (``ssg_irppo``) or a path to one."""
+    path = Path(name)
+    if path.suffix == ".toml" and path.is_file():
+        return path
+    for root in (_PACKAGE / "_data", _PACKAGE.parent):
+        candidate = root / "train" / f"{name.removesuffix('.toml')}.toml"
+        if candidate.is_file():
+            return candidate
+    raise FileNotFoundError(f"train config {name!r} not found in train/")

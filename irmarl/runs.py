@@ -1,0 +1,153 @@
+"""A training run on disk: resolved config, metrics.csv, atomic checkpoints, curves.png, resume.
+
+Layout of ``<runs_dir>/<name>/seed<N>/``:
+    config.toml      the resolved config (loads back with ``irmarl train config.toml``)
+    metrics.csv      one row per iteration, appended and flushed as training goes
+    checkpoint.pt    the whole trainer state, replaced atomically after each checkpoint
+    curves.png       learning curves, drawn at the end
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from irmarl.baselines import random_policy_metrics, theoretical_max_return
+from irmarl.config import ConfigError, WorldConfig
+from irmarl.ippo import Args, Trainer, save_atomic
+from irmarl.reputation import Norm
+from irmarl.run_config import dump_run_config
+
+CHECKPOINT = "checkpoint.pt"
+METRICS = "metrics.csv"
+# Differ between an interrupted and an uninterrupted run by design (wall clock).
+TIMING_KEYS = ("sps",)
+
+
+def run_dir(args: Args) -> Path:
+    return Path(args.runs_dir) / args.name / f"seed{args.seed}"
+
+
+def read_metrics(path: Path) -> list[dict[str, float]]:
+    if not path.is_file():
+        return []
+    with open(path, newline="") as fh:
+        return [{k: float(v) if v not in ("", None) else math.nan for k, v in row.items()}
+                for row in csv.DictReader(fh)]
+
+
+def _truncate_metrics(path: Path, last_iteration: int) -> None:
+    """Drop rows written after the checkpoint we resume from (they will be recomputed)."""
+    if not path.is_file():
+        return
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    if not rows:
+        return
+    header, body = rows[0], rows[1:]
+    col = header.index("iteration")
+    keep = [r for r in body if r and float(r[col]) <= last_iteration]
+    tmp = path.with_suffix(".csv.tmp")
+    with open(tmp, "w", newline="") as fh:
+        csv.writer(fh).writerows([header, *keep])
+    tmp.replace(path)
+
+
+def _make_norm(args: Args) -> Norm | None:
+    if args.norm != "llm":
+        return None
+    from irmarl.llm import make_llm_norm  # optional extra
+
+    return make_llm_norm(args.llm, fallback_threshold=args.norm_threshold)
+
+
+def train(args: Args, env_config: WorldConfig, resume: bool = False, norm: Norm | None = None) -> Path:
+    """Train (or resume) one run; returns its directory."""
+    out = run_dir(args)
+    ckpt, metrics_path = out / CHECKPOINT, out / METRICS
+    if not resume and (ckpt.exists() or metrics_path.exists()):
+        raise ConfigError("name", f"{out} already holds a run; pass --resume to continue it "
+                          "or choose another --name / --seed (nothing was overwritten)")
+    out.mkdir(parents=True, exist_ok=True)
+    trainer = Trainer(args, env_config, norm if norm is not None else _make_norm(args))
+    if resume and ckpt.exists():
+        state = load_checkpoint(ckpt)
+        saved = {k: v for k, v in state["args"].items() if k not in ("quiet", "total_steps")}
+        now = {k: v for k, v in dataclasses.asdict(args).items() if k not in ("quiet", "total_steps")}
+        if saved != now or state["env_config"] != dataclasses.asdict(env_config):
+            raise ConfigError("config", f"--resume: {ckpt} was written with a different config")
+        trainer.load_state_dict(state)
+        _truncate_metrics(metrics_path, trainer.iteration)
+    (out / "config.toml").write_text(dump_run_config(args, env_config))
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=trainer.num_iterations, initial=trainer.iteration, disable=args.quiet,
+               desc=f"{args.name} seed{args.seed}", unit="it")
+    write_header = not metrics_path.exists() or metrics_path.stat().st_size == 0
+    with open(metrics_path, "a", newline="") as fh:
+        writer = None
+        while trainer.iteration < trainer.num_iterations:
+            metrics = trainer.iterate()
+            if writer is None:
+                writer = csv.DictWriter(fh, fieldnames=list(metrics))
+                if write_header:
+                    writer.writeheader()
+            writer.writerow(metrics)
+            fh.flush()
+            last = trainer.iteration == trainer.num_iterations
+            if last or trainer.iteration % args.checkpoint_every == 0:
+                save_atomic(trainer.state_dict(), str(ckpt))
+            bar.update(1)
+            bar.set_postfix(ret=f"{metrics.get('return', math.nan):.2f}",
+                            rep=f"{metrics['reputation_in_force']:.2f}",
+                            coop=f"{metrics.get('coop_per_episode', math.nan):.2f}")
+    bar.close()
+    plot_curves(out, env_config)
+    return out
+
+
+def load_checkpoint(path: str | Path) -> dict:
+    """Load a trainer checkpoint, refusing anything that is not a complete one."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint: no such file {path}")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as err:  # a truncated or foreign file
+        raise ValueError(f"checkpoint: {path} is not a readable irmarl checkpoint ({err})") from None
+    if not isinstance(state, dict) or state.get("format") != 1:
+        raise ValueError(f"checkpoint: {path} has no irmarl format 1 header")
+    return state
+
+
+def plot_curves(out: Path, env_config: WorldConfig) -> Path:
+    """curves.png: return against references, cooperation, reputation, entropy."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = read_metrics(out / METRICS)
+    steps = np.array([r["global_step"] for r in rows])
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7))
+    rnd = random_policy_metrics(env_config, episodes=256)
+    panels = [("return", "mean episodic return per robot"), ("coop_per_episode", "cooperative acts per episode"),
+              ("reputation_in_force", "reputation (fraction good)"), ("entropy", "policy entropy")]
+    for ax, (key, title) in zip(axes.flat, panels):
+        ax.plot(steps, [r.get(key, math.nan) for r in rows])
+        ax.set_title(title)
+        ax.set_xlabel("environment steps")
+    axes[0, 0].axhline(theoretical_max_return(env_config), color="g", ls="--", label="theoretical max")
+    axes[0, 0].axhline(rnd["return"], color="gray", ls=":", label="random policy")
+    axes[0, 0].legend()
+    fig.tight_layout()
+    path = out / "curves.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
