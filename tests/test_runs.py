@@ -1,0 +1,103 @@
+"""Run directories, crash-safe resume, eval across backends, and the CLI."""
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from irmarl.cli import main as cli
+from irmarl.config import ConfigError
+from irmarl.evaluate import RandomPolicy, TrainedPolicy, evaluate
+from irmarl.run_config import load_run_config
+from irmarl.resources import train_config
+from irmarl.runs import load_checkpoint, read_metrics, train
+
+SMALL = ["--num_envs", "8", "--num_steps", "25", "--num_minibatches", "2", "--update_epochs", "2",
+         "--env.max_steps", "25", "--quiet", "true"]
+
+
+def small_run(tmp_path, steps=4000, name="t", extra=()):
+    return load_run_config(train_config("ssg_irppo"),
+                           [*SMALL, "--runs_dir", str(tmp_path), "--name", name, "--total_steps", str(steps), *extra])
+
+
+def test_run_directory_layout(tmp_path):
+    out = train(*small_run(tmp_path, 1000))
+    assert {p.name for p in out.iterdir()} >= {"config.toml", "metrics.csv", "checkpoint.pt", "curves.png"}
+    assert len(read_metrics(out / "metrics.csv")) == 5
+    args, env = load_run_config(out / "config.toml")  # the resolved config loads back
+    assert args.total_steps == 1000 and env.max_steps == 25
+
+
+def test_existing_run_is_not_overwritten(tmp_path):
+    out = train(*small_run(tmp_path, 400))
+    before = (out / "metrics.csv").read_bytes()
+    with pytest.raises(ConfigError, match="resume"):
+        train(*small_run(tmp_path, 400))
+    assert (out / "metrics.csv").read_bytes() == before
+
+
+def test_sigkill_then_resume_matches_uninterrupted(tmp_path):
+    steps = 12000  # 60 iterations
+    reference = train(*small_run(tmp_path, steps, name="ref"))
+    cmd = [sys.executable, "-m", "irmarl.cli", "train", str(train_config("ssg_irppo")), *SMALL,
+           "--runs_dir", str(tmp_path), "--name", "crash", "--total_steps", str(steps)]
+    proc = subprocess.Popen(cmd)
+    metrics = tmp_path / "crash" / "seed1" / "metrics.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline and len(read_metrics(metrics)) < 10:
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    rows_at_kill = len(read_metrics(metrics))
+    assert 10 <= rows_at_kill < 60, "the run should have been killed mid-way"
+    assert subprocess.run(cmd + ["--resume"]).returncode == 0
+    ref_rows, rows = read_metrics(reference / "metrics.csv"), read_metrics(metrics)
+    assert len(rows) == len(ref_rows) == 60
+    for a, b in zip(ref_rows, rows):
+        for key in a:
+            if key != "sps":
+                assert (math.isnan(a[key]) and math.isnan(b[key])) or a[key] == b[key], key
+
+
+def test_corrupt_checkpoint_is_refused(tmp_path):
+    out = train(*small_run(tmp_path, 400))
+    ckpt = out / "checkpoint.pt"
+    data = ckpt.read_bytes()
+    ckpt.write_bytes(data[: len(data) // 2])
+    with pytest.raises(ValueError, match="checkpoint"):
+        load_checkpoint(ckpt)
+
+
+def test_grid_policy_runs_on_physics(tmp_path):
+    out = train(*small_run(tmp_path, 400))
+    policy = TrainedPolicy.load(out / "checkpoint.pt")
+    env = policy.env_config.replace(max_steps=4)
+    m = evaluate(policy, env, policy.args, backend="physics", episodes=1)
+    assert m["episode_length"] <= 4 and m["backend"] == "physics"
+    r = evaluate(RandomPolicy(4), env, policy.args, backend="grid", episodes=3)
+    assert 0 <= r["taken_fraction"] <= 1
+
+
+def test_cli_train_and_eval(tmp_path, capsys):
+    assert cli(["train", "ssg_ippo", *SMALL, "--runs_dir", str(tmp_path), "--total_steps", "400"]) == 0
+    assert cli(["eval", str(tmp_path / "ssg_ippo" / "seed1" / "checkpoint.pt"), "--episodes", "2"]) == 0
+    assert '"return"' in capsys.readouterr().out
+    assert cli(["train", "ssg_ippo", "--bogus", "1", "--runs_dir", str(tmp_path)]) == 2
+    assert "bogus" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_ir_clears_clearly_more_than_ippo(tmp_path):
+    """Reduced-budget Figure 2: IPPO collapses, IR-PPO keeps (and grows) clearing."""
+    finals = {}
+    for name in ("ssg_ippo", "ssg_irppo"):
+        args, env = load_run_config(train_config(name), ["--runs_dir", str(tmp_path), "--total_steps", "400000",
+                                                         "--quiet", "true", "--seed", "1"])
+        rows = read_metrics(train(args, env) / "metrics.csv")
+        finals[name] = sum(r["taken_fraction"] for r in rows[-10:]) / 10
+    assert finals["ssg_irppo"] > finals["ssg_ippo"] + 0.3, finals
