@@ -96,6 +96,10 @@ class Args:
     """No progress bar (CI)."""
     torch_threads: int = 1
     """torch intra-op threads; 1 lets seeds run in parallel processes."""
+    rerun: str = "off"
+    """Stream training to rerun: off, save (an .rrd in the run directory), spawn (a viewer) or connect."""
+    rerun_eval_every: int = 50
+    """With rerun on: record one evaluation episode every this many iterations."""
 
     def validate(self) -> None:
         from irmarl.config import ConfigError
@@ -105,12 +109,13 @@ class Args:
             "norm": self.norm in NORMS or self.norm == "llm",
             "norm_period": self.norm_period in ("episode", "batch"),
             "initial_reputation": self.initial_reputation in INITIAL,
+            "rerun": self.rerun in ("off", "save", "spawn", "connect"),
         }
         for key, ok in checks.items():
             if not ok:
                 raise ConfigError(key, f"unknown value {getattr(self, key)!r}")
         positive_ints = ("total_steps", "num_envs", "num_steps", "num_minibatches", "update_epochs",
-                         "hidden_size", "checkpoint_every", "torch_threads")
+                         "hidden_size", "checkpoint_every", "torch_threads", "rerun_eval_every")
         for key in positive_ints:
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
