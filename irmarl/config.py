@@ -57,6 +57,10 @@ class WorldConfig:
     """Step limit; reaching it truncates the episode (never terminates it)."""
     observe_reputations: bool = False
     """Fill the reserved observation slots with the others' reputations (see obs.py)."""
+    observation: str = "global"
+    """global: every robot's and item's offset (size grows with N); local: an egocentric window."""
+    view_radius: int = 3
+    """local observation: cells seen in each direction (window of 2 r + 1 cells a side)."""
     control_period: float = C.CONTROL_PERIOD
     """Physics backend: seconds of simulated time per grid action."""
     physics_timestep: float = C.PHYSICS_TIMESTEP
@@ -78,6 +82,9 @@ class WorldConfig:
         _check_int("max_steps", self.max_steps, 1)
         if not isinstance(self.observe_reputations, bool):
             raise ConfigError("observe_reputations", f"must be a bool, got {self.observe_reputations!r}")
+        if self.observation not in ("global", "local"):
+            raise ConfigError("observation", f"must be 'global' or 'local', got {self.observation!r}")
+        _check_int("view_radius", self.view_radius, 1, 32)
         _check_float("physics_timestep", self.physics_timestep, 0.0, 0.05, low_open=True)
         _check_int("control_substeps", self.control_substeps, 1, 1000)
         _check_float("control_period", self.control_period, 0.0, 60.0, low_open=True)

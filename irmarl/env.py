@@ -5,7 +5,7 @@
 | Actions            | Discrete(5): 0 stay, 1 north, 2 south, 3 east, 4 west (one cell; walls and other robots block) |
 | Parallel API       | Yes                                                                          |
 | Agents             | `robot_0 ... robot_{N-1}`                                                    |
-| Observation shape  | (D,) float32 in [-1, 1], D = 2 + 2(N-1) + 3M + 1 + (N-1) (see irmarl.obs)    |
+| Observation shape  | (D,) float32 in [-1, 1]; global: D = 2 + 2(N-1) + 3M + 1 + (N-1); local: C (2r+1)^2 + 3 (irmarl.obs) |
 | Rewards            | SSG: b to all per pile cleared, -c to the clearer; SSH: hare to its catcher, stag split among >= 2 hunters |
 | Termination        | every pile cleared / all prey caught                                         |
 | Truncation         | `max_steps` grid steps (a time limit is never reported as termination)       |
@@ -30,7 +30,7 @@ from pettingzoo import ParallelEnv
 
 from irmarl.config import WorldConfig
 from irmarl.constants import NUM_ACTIONS
-from irmarl.obs import build_observations, obs_size
+from irmarl.obs import ObservationBuilder
 from irmarl.rules import check_actions, make_game, move_robots
 
 BACKENDS = ("grid", "physics")
@@ -51,7 +51,8 @@ class IRMarlEnv(ParallelEnv):
         self.game = make_game(config)
         self.possible_agents = [f"robot_{i}" for i in range(config.num_robots)]
         self.agents: list[str] = []
-        dim = obs_size(config, len(self.game.item_kinds))
+        self._observe = ObservationBuilder(config, self.game.item_kinds)
+        dim = self._observe.size
         self._obs_space = spaces.Box(-1.0, 1.0, shape=(dim,), dtype=np.float32)
         self._act_space = spaces.Discrete(NUM_ACTIONS)
         self.reputations = np.ones(config.num_robots, dtype=np.float32)
@@ -157,8 +158,7 @@ class IRMarlEnv(ParallelEnv):
 
     def _observations(self) -> dict[str, np.ndarray]:
         s = self.state
-        obs = build_observations(self.config, s.robot_cells, s.item_cells, s.item_alive, s.steps,
-                                 self.reputations[None])[0]
+        obs = self._observe(s.robot_cells, s.item_cells, s.item_alive, s.steps, self.reputations[None])[0]
         return {a: obs[i] for i, a in enumerate(self.possible_agents) if a in self.agents}
 
     # --- rendering --------------------------------------------------------------------

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from irmarl.config import WorldConfig
-from irmarl.obs import build_observations, obs_size
+from irmarl.obs import ObservationBuilder
 from irmarl.rules import StepOutcome, check_actions, make_game, move_robots
 
 
@@ -35,7 +35,8 @@ class BatchedGridEnv:
         self.game = make_game(config)
         self.num_envs = num_envs
         self.num_robots = config.num_robots
-        self.obs_dim = obs_size(config, len(self.game.item_kinds))
+        self.observe_fn = ObservationBuilder(config, self.game.item_kinds)
+        self.obs_dim = self.observe_fn.size
         self.rng = np.random.default_rng(seed)
         self.reputations = np.ones((num_envs, config.num_robots), dtype=np.float32)
         self.state = self.game.reset(self.rng, num_envs)
@@ -46,8 +47,7 @@ class BatchedGridEnv:
 
     def observe(self) -> np.ndarray:
         s = self.state
-        return build_observations(self.config, s.robot_cells, s.item_cells, s.item_alive, s.steps,
-                                  self.reputations)
+        return self.observe_fn(s.robot_cells, s.item_cells, s.item_alive, s.steps, self.reputations)
 
     def set_reputations(self, reputations: np.ndarray) -> None:
         """Reputations shown in observations (when the config observes them), shape (B, N) or (N,)."""

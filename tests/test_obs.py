@@ -1,0 +1,60 @@
+"""Observation layouts (global and local) on hand-made states."""
+
+import numpy as np
+import pytest
+
+import irmarl
+from irmarl.config import SnowdriftConfig, StagHuntConfig
+from irmarl.obs import ObservationBuilder
+
+
+def cells(*rc):
+    return np.array([rc], dtype=np.int64)
+
+
+def test_global_layout():
+    cfg = SnowdriftConfig(num_robots=2, num_piles=1, height=5, width=5, max_steps=10, observe_reputations=True)
+    ob = ObservationBuilder(cfg, ["pile"])
+    obs = ob(cells((0, 0), (4, 2)), cells((2, 4)), np.array([[True]]), np.array([5]), np.array([[1.0, 0.5]]))
+    assert obs.shape == (1, 2, ob.size) and ob.size == 2 + 2 + 3 + 1 + 1
+    o = obs[0, 0]
+    assert o[:2].tolist() == [-1.0, -1.0]
+    assert o[2:4].tolist() == [1.0, 0.5]  # robot 1 is 4 rows south, 2 cols east
+    assert o[4:7].tolist() == [0.5, 1.0, 1.0]  # pile offset and alive flag
+    assert o[7] == 0.5 and o[ob.reputation_slice()].tolist() == [0.5]
+    assert obs[0, 1][ob.reputation_slice()].tolist() == [1.0]
+
+
+def test_local_window_sees_walls_robots_items():
+    cfg = StagHuntConfig(num_robots=3, num_hares=1, num_stags=1, height=6, width=6, observation="local",
+                         view_radius=1, observe_reputations=True)
+    ob = ObservationBuilder(cfg, ["hare", "stag"])
+    assert ob.size == 5 * 9 + 3
+    robots = cells((0, 0), (0, 1), (5, 5))
+    obs = ob(robots, cells((1, 0), (1, 1)), np.array([[True, True]]), np.array([0]), np.array([[1, 0.25, 1]]))
+    win = obs[0, 0, :45].reshape(5, 3, 3)  # robot 0 at the north-west corner
+    assert win[0].tolist() == [[1, 1, 1], [1, 0, 0], [1, 0, 0]]  # walls
+    assert win[1].tolist() == [[0, 0, 0], [0, 0, 1], [0, 0, 0]]  # robot 1 east, not itself
+    assert win[2, 1, 2] == 0.25  # robot 1's reputation
+    assert win[3, 2, 1] == 1 and win[4, 2, 2] == 1  # hare south, stag south-east
+    far = obs[0, 2, :45].reshape(5, 3, 3)
+    assert far[1].sum() == 0 and far[3:].sum() == 0
+
+
+def test_local_size_does_not_grow_with_n():
+    sizes = {n: irmarl.make_env("ssg", num_robots=n, height=16, width=16, observation="local")
+             .observation_space("robot_0").shape for n in (4, 16, 64)}
+    assert len(set(sizes.values())) == 1
+
+
+@pytest.mark.parametrize("observation", ["global", "local"])
+def test_observations_in_bounds(observation):
+    env = irmarl.make_env("ssh", observation=observation, observe_reputations=True)
+    obs, _ = env.reset(seed=1)
+    env.set_reputations(np.array([1, 0, 0.5, 1], np.float32))
+    for _ in range(20):
+        obs, *_ = env.step({a: env.action_space(a).sample() for a in env.agents})
+        for o in obs.values():
+            assert env.observation_space("robot_0").contains(o)
+        if not env.agents:
+            break
