@@ -441,7 +441,7 @@ class Trainer:
     # --- checkpoints ---------------------------------------------------------------
     def state_dict(self) -> dict:
         s = self.env.state
-        return {"format": 1, "args": asdict(self.args), "env_config": asdict(self.env_config),
+        return {"args": asdict(self.args), "env_config": asdict(self.env_config),
                 "agents": self.agents.state_dict(), "optimizer": self.optimizer.state_dict(),
                 "iteration": self.iteration, "global_step": self.global_step,
                 "torch_rng": torch.get_rng_state(), "env_rng": self.env.rng.bit_generator.state,
@@ -477,12 +477,3 @@ class Trainer:
             logits = self.agents._run(self.agents.actor, x)
             a = logits.argmax(-1) if greedy else Categorical(logits=logits).sample()
         return a.T.numpy()
-
-
-def save_atomic(obj: dict, path: str) -> None:
-    """Write a checkpoint so that a crash never leaves a half-written file."""
-    tmp = f"{path}.tmp{os.getpid()}"
-    torch.save(obj, tmp)
-    with open(tmp, "rb") as fh:
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)

@@ -19,7 +19,8 @@ import torch
 
 from irmarl.baselines import random_policy_metrics, theoretical_max_return
 from irmarl.config import ConfigError, WorldConfig
-from irmarl.ippo import Args, Trainer, save_atomic
+from irmarl import checkpoint
+from irmarl.ippo import Args, Trainer
 from irmarl.reputation import Norm
 from irmarl.run_config import dump_run_config
 
@@ -84,6 +85,11 @@ def train(args: Args, env_config: WorldConfig, resume: bool = False, norm: Norm 
         trainer.load_state_dict(state)
         _truncate_metrics(metrics_path, trainer.iteration)
     (out / "config.toml").write_text(dump_run_config(args, env_config))
+    viz = None
+    if args.rerun != "off":  # needs the rerun extra; see irmarl.record.TrainingRecorder
+        from irmarl.record import TrainingRecorder
+
+        viz = TrainingRecorder(args, env_config, out, start_iteration=trainer.iteration)
 
     from tqdm import tqdm
 
@@ -100,30 +106,25 @@ def train(args: Args, env_config: WorldConfig, resume: bool = False, norm: Norm 
                     writer.writeheader()
             writer.writerow(metrics)
             fh.flush()
+            if viz is not None:
+                viz.on_iteration(trainer, metrics)
             last = trainer.iteration == trainer.num_iterations
             if last or trainer.iteration % args.checkpoint_every == 0:
-                save_atomic(trainer.state_dict(), str(ckpt))
+                checkpoint.save(trainer.state_dict(), ckpt)
             bar.update(1)
             bar.set_postfix(ret=f"{metrics.get('return', math.nan):.2f}",
                             rep=f"{metrics['reputation_in_force']:.2f}",
                             coop=f"{metrics.get('coop_per_episode', math.nan):.2f}")
     bar.close()
+    if viz is not None:
+        viz.close()
     plot_curves(out, env_config)
     return out
 
 
 def load_checkpoint(path: str | Path) -> dict:
     """Load a trainer checkpoint, refusing anything that is not a complete one."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"checkpoint: no such file {path}")
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as err:  # a truncated or foreign file
-        raise ValueError(f"checkpoint: {path} is not a readable irmarl checkpoint ({err})") from None
-    if not isinstance(state, dict) or state.get("format") != 1:
-        raise ValueError(f"checkpoint: {path} has no irmarl format 1 header")
-    return state
+    return checkpoint.load(path)
 
 
 def plot_curves(out: Path, env_config: WorldConfig) -> Path:

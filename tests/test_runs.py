@@ -101,3 +101,22 @@ def test_ir_clears_clearly_more_than_ippo(tmp_path):
         rows = read_metrics(train(args, env) / "metrics.csv")
         finals[name] = sum(r["taken_fraction"] for r in rows[-10:]) / 10
     assert finals["ssg_irppo"] > finals["ssg_ippo"] + 0.3, finals
+
+
+def test_checkpoint_header_checksum_and_format(tmp_path):
+    from irmarl import checkpoint
+
+    path = tmp_path / "c.pt"
+    checkpoint.save({"x": 1}, path)
+    assert checkpoint.load(path) == {"x": 1}
+    raw = path.read_bytes()
+    path.write_bytes(raw[:-1] + bytes([raw[-1] ^ 1]))
+    with pytest.raises(checkpoint.CheckpointError, match="corrupted"):
+        checkpoint.load(path)
+    path.write_bytes(raw.replace(b'"format": 1', b'"format": 9'))
+    with pytest.raises(checkpoint.CheckpointError, match="format"):
+        checkpoint.load(path)
+    path.write_bytes(b"PK\x03\x04 a torch zip")
+    with pytest.raises(checkpoint.CheckpointError, match="not an irmarl"):
+        checkpoint.load(path)
+    assert not list(tmp_path.glob("*.tmp*"))
