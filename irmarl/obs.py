@@ -77,18 +77,32 @@ class ObservationBuilder:
 
     def _global(self, robot_cells, item_cells, item_alive, steps, reputations):
         b, n, _ = robot_cells.shape
-        own_scaled, time_left = self._own_and_time(robot_cells, steps)
+        m = self.num_items
+        out = np.empty((b, n, self.size), dtype=np.float32)  # filled slice by slice, no concatenation
         own = robot_cells.astype(np.float32)
-        rel_others = (own[:, self._others, :] - own[:, :, None, :]) / self._scale  # (B, N, N-1, 2)
-        rel_items = (item_cells[:, None, :, :].astype(np.float32) - own[:, :, None, :]) / self._scale
-        alive = np.broadcast_to(item_alive[:, None, :, None], rel_items.shape[:-1] + (1,)).astype(np.float32)
-        items = np.concatenate([rel_items * alive, alive], axis=-1)  # (B, N, M, 3)
+        inv_scale = 1.0 / self._scale
+        out[:, :, 0:2] = own * (2.0 * inv_scale) - 1.0
+        lo = 2
+        if n > 1:
+            rel = own[:, self._others, :] - own[:, :, None, :]  # (B, N, N-1, 2)
+            rel *= inv_scale
+            out[:, :, lo:lo + 2 * (n - 1)] = rel.reshape(b, n, -1)
+        lo += 2 * (n - 1)
+        if m:
+            items = out[:, :, lo:lo + 3 * m].reshape(b, n, m, 3)
+            alive = item_alive[:, None, :].astype(np.float32)
+            rel_items = item_cells[:, None, :, :].astype(np.float32) - own[:, :, None, :]
+            rel_items *= inv_scale * alive[..., None]
+            items[..., :2] = rel_items
+            items[..., 2] = alive
+            out[:, :, lo:lo + 3 * m] = items.reshape(b, n, 3 * m)
+        lo += 3 * m
+        out[:, :, lo] = (1.0 - steps / self.config.max_steps)[:, None]
         if reputations is None:
-            reps = np.zeros((b, n, n - 1), dtype=np.float32)
+            out[:, :, lo + 1:] = 0.0
         else:
-            reps = np.asarray(reputations, dtype=np.float32).reshape(b, n)[:, self._others]
-        return np.concatenate([own_scaled, rel_others.reshape(b, n, -1), items.reshape(b, n, -1),
-                               time_left, reps], axis=-1).astype(np.float32)
+            out[:, :, lo + 1:] = np.asarray(reputations, dtype=np.float32).reshape(b, n)[:, self._others]
+        return out
 
     def _local(self, robot_cells, item_cells, item_alive, steps, reputations):
         cfg, r, k = self.config, self.config.view_radius, self.window

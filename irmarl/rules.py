@@ -137,8 +137,10 @@ class Game:
     @staticmethod
     def _on_cell(robot_cells: np.ndarray, item_cells: np.ndarray, alive: np.ndarray) -> np.ndarray:
         """(B, N, M) True where robot n stands on live item m."""
-        same = (robot_cells[:, :, None, :] == item_cells[:, None, :, :]).all(-1)
-        return same & alive[:, None, :]
+        # One integer per cell (row * 2^20 + col) compares faster than coordinate pairs.
+        robots = (robot_cells[..., 0] << 20) | robot_cells[..., 1]
+        items = (item_cells[..., 0] << 20) | item_cells[..., 1]
+        return (robots[:, :, None] == items[:, None, :]) & alive[:, None, :]
 
 
 @dataclass
