@@ -16,7 +16,8 @@ def test_64_robots_step(game):
         fields = {k: v for k, v in fields.items() if k != "num_piles"} | {"num_hares": 40, "num_stags": 20}
     env = irmarl.make_env(game, **fields)
     obs, _ = env.reset(seed=0)
-    assert len(env.agents) == 64 and obs["robot_0"].shape == (4 * 49 + 3,) if game == "ssg" else True
+    channels = 4 if game == "ssg" else 5  # wall, robots, reputations + one per item kind
+    assert len(env.agents) == 64 and obs["robot_0"].shape == (channels * 49 + 3,)
     total = 0.0
     for _ in range(30):
         obs, rew, *_ = env.step({a: env.action_space(a).sample() for a in env.agents})
