@@ -1,0 +1,297 @@
+"""Record episodes and training runs as rerun recordings.
+
+    irmarl record runs/ssg_irppo/seed1/checkpoint.pt --out episode.rrd --backend physics --episodes 3
+    irmarl record --random --game ssg --out random.rrd --env height=5 --env width=5
+    irmarl replay episode.rrd                       # opens the rerun viewer on it
+
+:func:`run_episodes` is the episode loop: the same seeds, reputations and norm
+as :func:`irmarl.evaluate.evaluate` (so ``irmarl record`` shows the episodes
+``irmarl eval`` scores), with an optional :class:`irmarl.viz.rerun_log.EpisodeRecorder`
+that only observes. :class:`TrainingRecorder` is what ``irmarl train --rerun ...``
+hooks into the training loop.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import shutil
+import subprocess
+import sys
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import irmarl
+from irmarl.config import ConfigError, WorldConfig, game_name, make_config
+from irmarl.reputation import Interactions, Norm, initial_reputations, make_norm, rescale_rewards
+
+COOP_EVENT = {"snowdrift": "cleared", "staghunt": "stags"}  # as irmarl.ippo.COOP_EVENT
+
+
+@dataclass
+class EpisodeTrace:
+    """What happened in one episode (returned whether or not it was recorded)."""
+
+    seed: int
+    reputations: np.ndarray  # (N,) in force during the episode
+    next_reputations: np.ndarray  # (N,) the norm's verdict, in force in the next episode
+    actions: np.ndarray  # (T, N)
+    rewards: np.ndarray  # (T, N) raw
+    rescaled: np.ndarray  # (T, N) by args.transform with the reputations in force
+    cells: np.ndarray  # (T + 1, N, 2) robot cells, row 0 after reset
+    poses: np.ndarray | None  # (T + 1, N, 3) physics poses (x, y, yaw); None on the grid backend
+    taken_at: np.ndarray  # (M,) step at which each item was taken, -1 if never
+    coop: np.ndarray  # (N,) cooperative acts
+
+
+def default_norm(args) -> Norm:
+    """The norm evaluate() uses: the run's own, or the threshold rule in place of the LLM."""
+    return make_norm(args.norm if args.norm != "llm" else "threshold", args.norm_threshold)
+
+
+def run_episodes(policy, env_config: WorldConfig, args, *, backend: str = "grid", episodes: int = 1,
+                 seed: int = 0, greedy: bool = False, recorder=None, frames: bool = False,
+                 norm: Norm | None = None, reputations=None, env=None) -> list[EpisodeTrace]:
+    """Run ``episodes`` episodes of ``policy`` (``policy(obs (N, D), rng, greedy) -> (N,)``),
+    evolving reputations between them with ``norm``; log them to ``recorder`` if given.
+
+    ``reputations`` overrides the initial ones (default: ``args.initial_reputation``);
+    ``frames`` renders a top-down camera image per step for the recorder (needs MUJOCO_GL).
+    A norm's optional ``last_reasons`` attribute is passed on as the rationale.
+    """
+    game = game_name(args.game)
+    own_env = env is None
+    if own_env:
+        env = irmarl.make_env(game, backend=backend, render_mode="rgb_array" if frames else None,
+                              **dataclasses.asdict(env_config))
+    norm = default_norm(args) if norm is None else norm
+    rng = np.random.default_rng(seed)
+    n = env_config.num_robots
+    reps = (initial_reputations(args.initial_reputation, (n,), rng) if reputations is None
+            else np.asarray(reputations, np.float32).reshape(n).copy())
+    coop_key = COOP_EVENT[game]
+    agents = env.possible_agents
+    physics = env.backend == "physics"
+    traces = []
+    try:
+        for episode in range(episodes):
+            ep_seed = seed * 100_003 + episode
+            obs, _ = env.reset(seed=ep_seed)
+            env.set_reputations(reps)
+            if recorder is not None:
+                recorder.begin_episode(env, reps, seed=ep_seed, frame=env.render() if frames else None)
+            cells = [env.state.robot_cells[0].copy()]
+            poses = [env.world.poses()] if physics else None
+            taken_at = np.full(len(env.game.item_kinds), -1)
+            acts_log, raw_log, scaled_log = [], [], []
+            ret, coop = np.zeros(n), np.zeros(n)
+            while env.agents:
+                stacked = np.stack([obs[a] for a in agents])
+                actions = np.asarray(policy(stacked, rng, greedy))
+                alive_before = env.state.item_alive[0].copy()
+                obs, rew, _, _, infos = env.step({a: int(actions[i]) for i, a in enumerate(agents)})
+                raw = np.array([rew[a] for a in agents], dtype=np.float64)
+                scaled = rescale_rewards(raw[None], reps[None].astype(np.float64), args.selfishness,
+                                         args.transform)[0]
+                ret += raw
+                coop += [infos[a][coop_key] for a in agents]
+                acts_log.append(actions.astype(np.int64))
+                raw_log.append(raw)
+                scaled_log.append(scaled)
+                cells.append(env.state.robot_cells[0].copy())
+                if physics:
+                    poses.append(env.world.poses())
+                taken_at[alive_before & ~env.state.item_alive[0]] = len(acts_log)
+                if recorder is not None:
+                    recorder.log_step(env, actions, raw, infos, rescaled=scaled,
+                                      frame=env.render() if frames else None)
+            data = Interactions(game, coop[None], {coop_key: coop[None]}, ret[None], np.ones(1), reps[None])
+            nxt = np.asarray(norm(data), np.float32)[0]
+            if recorder is not None:
+                recorder.end_episode(env, nxt, getattr(norm, "last_reasons", None))
+            traces.append(EpisodeTrace(ep_seed, reps.copy(), nxt.copy(), np.array(acts_log).reshape(-1, n),
+                                       np.array(raw_log).reshape(-1, n), np.array(scaled_log).reshape(-1, n),
+                                       np.array(cells), None if poses is None else np.array(poses),
+                                       taken_at, coop))
+            reps = nxt
+    finally:
+        if own_env:
+            env.close()
+    return traces
+
+
+# ---------------------------------------------------------------------------
+# Training hook
+# ---------------------------------------------------------------------------
+def _live_policy(agents):
+    """The trainer's current actors as an evaluate()-style policy (no copy, no torch RNG use)."""
+    from irmarl.evaluate import TrainedPolicy
+
+    policy = TrainedPolicy.__new__(TrainedPolicy)
+    policy.agents = agents
+    return policy
+
+
+class TrainingRecorder:
+    """``irmarl train --rerun {save,spawn,connect}``: per-iteration curves on the ``iteration``
+    timeline and, every ``args.rerun_eval_every`` iterations (and at the last), one sampled
+    evaluation episode of the current policy on the grid backend, with the reputations in force
+    in world 0. The evaluation uses its own env and RNG, so training is not affected.
+    With ``save`` the recording is ``<run_dir>/training.rrd`` (a resumed run writes
+    ``training_from_iter<K>.rrd`` with the same recording id; open both to see one recording).
+    With ``connect`` the viewer or server is at ``$IRMARL_RERUN_URL`` (default rerun's
+    ``rerun+http://127.0.0.1:9876/proxy``)."""
+
+    def __init__(self, args, env_config: WorldConfig, out_dir: str | Path, start_iteration: int = 0):
+        from irmarl.viz.rerun_log import RerunRecorder
+
+        self.args, self.env_config = args, env_config
+        path = None
+        if args.rerun == "save":
+            path = Path(out_dir) / "training.rrd"
+            if start_iteration > 0 and path.exists():
+                path = Path(out_dir) / f"training_from_iter{start_iteration}.rrd"
+        self.path = path
+        self.recorder = RerunRecorder(args.rerun, path, application_id="irmarl_train",
+                                      url=os.environ.get("IRMARL_RERUN_URL"),
+                                      recording_id=f"{args.name}-seed{args.seed}", training=True,
+                                      recording_name=f"{args.name} seed{args.seed}",
+                                      first_step=start_iteration * (env_config.max_steps + 1),
+                                      first_time=start_iteration * (env_config.max_steps + 1)
+                                      * env_config.control_period)
+        self.env = irmarl.make_env(game_name(args.game), backend="grid", **dataclasses.asdict(env_config))
+        self.recorder.prepare(self.env)  # blueprint and scene before the first curves arrive
+        self.norm = default_norm(args)
+        self._last_reasons = None
+
+    def on_iteration(self, trainer, metrics: dict) -> None:
+        it = trainer.iteration
+        self.recorder.set_iteration(it)
+        self.recorder.log_iteration(it, metrics)
+        reasons = getattr(trainer.norm, "last_reasons", None)
+        if reasons is not None and repr(reasons) != self._last_reasons:
+            self._last_reasons = repr(reasons)
+            from irmarl.viz.rerun_log import _reason_of
+
+            for i in range(self.env_config.num_robots):
+                reason = _reason_of(reasons, i, f"robot_{i}")
+                if reason:
+                    self.recorder.log_text(f"robot_{i} norm rationale (training): {reason}", "DEBUG")
+        if it % self.args.rerun_eval_every == 0 or it == trainer.num_iterations:
+            run_episodes(_live_policy(trainer.agents), self.env_config, self.args, episodes=1,
+                         seed=self.args.seed * 1_000_003 + it, recorder=self.recorder,
+                         reputations=trainer.reputations[0], env=self.env, norm=self.norm)
+
+    def close(self) -> None:
+        self.env.close()
+        self.recorder.close()
+
+
+# ---------------------------------------------------------------------------
+# Command line
+# ---------------------------------------------------------------------------
+def _parse_env_overrides(items: list[str]) -> dict:
+    fields = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep:
+            raise ConfigError("env", f"expected KEY=VALUE, got {item!r}")
+        low = text.strip().lower()
+        if low in ("true", "false"):
+            value = low == "true"
+        else:
+            try:
+                value = int(text)
+            except ValueError:
+                try:
+                    value = float(text)
+                except ValueError:
+                    value = text
+        fields[key.strip()] = value
+    return fields
+
+
+def _checkpoint_norm(args) -> Norm | None:
+    if args.norm != "llm":
+        return None
+    try:
+        from irmarl.runs import _make_norm
+
+        return _make_norm(args)
+    except Exception as err:  # the LLM extra is optional
+        warnings.warn(f"LLM norm unavailable ({err}); reputations evolve by the threshold norm instead")
+        return None
+
+
+def record_main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="irmarl record", description="Record episodes of a checkpoint "
+                                     "(or of a random policy) to a rerun .rrd file, headlessly.")
+    parser.add_argument("checkpoint", nargs="?", help="a checkpoint.pt (omit with --random)")
+    parser.add_argument("--random", action="store_true", help="a uniform random policy instead of a checkpoint")
+    parser.add_argument("--out", default="episode.rrd", help="the .rrd file to write")
+    parser.add_argument("--backend", choices=("grid", "physics"), default="grid")
+    parser.add_argument("--episodes", type=int, default=1)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--greedy", action="store_true", help="argmax actions instead of sampling")
+    parser.add_argument("--game", default="ssg", help="with --random: ssg (snowdrift) or ssh (staghunt)")
+    parser.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
+                        help="with --random: a config field of the game (repeatable), e.g. height=5")
+    parser.add_argument("--frames", action="store_true", help="also log top-down camera images (slow)")
+    a = parser.parse_args(argv)
+    if a.random == (a.checkpoint is not None):
+        parser.error("give a checkpoint or --random (not both)")
+    if a.episodes < 1:
+        parser.error("--episodes must be >= 1")
+    os.environ.setdefault("MUJOCO_GL", "egl")  # headless: frames through EGL, no GLFW/X11 probing
+    from irmarl.ippo import Args
+    from irmarl.viz.rerun_log import RerunRecorder
+
+    if a.random:
+        game = game_name(a.game)
+        env_config = make_config(game, **_parse_env_overrides(a.env))
+        args = Args(game=game)
+        from irmarl.evaluate import RandomPolicy
+
+        policy, label, norm = RandomPolicy(env_config.num_robots), "random", None
+    else:
+        if a.env:
+            parser.error("--env applies to --random only (a checkpoint fixes its world)")
+        from irmarl.evaluate import TrainedPolicy
+
+        policy = TrainedPolicy.load(a.checkpoint)
+        env_config, args, label = policy.env_config, policy.args, Path(a.checkpoint).parent.name
+        norm = _checkpoint_norm(args)
+    name = f"{game_name(args.game)} {label} {a.backend} seed{a.seed}"
+    with RerunRecorder("save", a.out, application_id="irmarl", recording_name=name, frames=a.frames) as rec:
+        traces = run_episodes(policy, env_config, args, backend=a.backend, episodes=a.episodes, seed=a.seed,
+                              greedy=a.greedy, recorder=rec, frames=a.frames, norm=norm)
+    steps = sum(len(t.actions) for t in traces)
+    mean = float(np.mean([t.rewards.sum(0).mean() for t in traces]))
+    print(f"wrote {a.out}: {len(traces)} episode(s), {steps} steps, mean return per robot {mean:.2f}\n"
+          f"open it with: irmarl replay {a.out}")
+    return 0
+
+
+def viewer_command(path: str) -> list[str]:
+    """The rerun viewer on ``path``; its local gRPC server listens on loopback only."""
+    exe = shutil.which("rerun")
+    return [*([exe] if exe else [sys.executable, "-m", "rerun"]), "--bind", "127.0.0.1", path]
+
+
+def replay_main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="irmarl replay", description="Open a recording in the rerun viewer.")
+    parser.add_argument("recording", help="an .rrd file written by irmarl record or irmarl train --rerun save")
+    parser.add_argument("--detach", action="store_true", help="start the viewer and return at once")
+    a = parser.parse_args(argv)
+    if not Path(a.recording).is_file():
+        print(f"irmarl replay: no such file {a.recording}", file=sys.stderr)
+        return 2
+    cmd = viewer_command(a.recording)
+    if a.detach:
+        subprocess.Popen(cmd, start_new_session=True)
+        return 0
+    return subprocess.call(cmd)

@@ -1,0 +1,671 @@
+"""Rerun recordings of irmarl episodes and training runs, behind one small interface.
+
+Drivers (``irmarl.record``: the episode loop, ``irmarl record``, the training hook)
+talk to an :class:`EpisodeRecorder`; :class:`RerunRecorder` is the rerun one and
+:class:`NullRecorder` does nothing::
+
+    rec = RerunRecorder("save", "episode.rrd")     # or "spawn", "connect", "memory"
+    rec.begin_episode(env, reputations, seed=7)    # after env.reset(); logs the reset state
+    rec.log_step(env, actions, rewards, infos, rescaled=scaled)   # after each env.step()
+    rec.end_episode(env, next_reputations, reasons=None)
+    rec.log_iteration(iteration, metrics)          # training curves
+    rec.close()
+
+The recorder only reads the env (poses, state, wheel speeds); it never writes to
+it and draws no random numbers, so recording cannot change a trajectory.
+rerun is imported when a RerunRecorder is created, never by the env.
+
+Entities
+--------
+``/world/arena``                 floor, walls and grid lines (static), from the compiled MJCF
+``/world/robots/robot_i``        Transform3D (x, y, yaw) per step; ``.../geometry/*`` the robot's
+                                 visual geoms (boxes, cylinders, ...) from the compiled model
+``/world/items/item_j``          Transform3D + geometry at each episode start, Clear(recursive)
+                                 at the step the pile / prey is taken
+``/world/trails/robot_i``        LineStrips3D: the robot's path so far this episode
+``/rewards/{raw,rescaled}/robot_i``, ``/return/robot_i``, ``/reputation/robot_i``,
+``/action/robot_i``              Scalars per robot
+``/wheels/robot_i/{cmd,measured}_{left,right}``   wheel speeds [rad/s] at the end of each control
+                                 period (physics backend)
+``/tracking_error/robot_i``      distance [m] from the target cell centre after each step (physics)
+``/events/{takes,episode,reputation,norm,training}``   TextLog: "robot_2 cleared pile 3",
+                                 episode summaries, reputation changes, the norm's rationale
+``/camera/topdown``              Image (only when frames are given)
+``/training/<metric>``           per-iteration curves (``*_robot_i`` metrics under ``<metric>/robot_i``)
+
+Timelines
+---------
+``step``       grid step, global within the recording: episode e's reset state is logged at
+               its first step and its k-th action at first + k (one episode: 0..T)
+``sim_time``   simulated seconds (physics: MuJoCo time; grid: steps x control_period),
+               running on across episodes like ``step``
+``episode``    episode index within the recording
+``iteration``  training iteration (training recordings; evaluation episodes carry it too)
+
+Episode data is buffered and sent column-wise (``send_columns``) when the episode ends;
+item clears and camera frames are logged as they happen.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Protocol, Sequence
+
+import numpy as np
+
+from irmarl.geometry import cell_to_xy
+from irmarl.physics.scene import ROBOT_COLOURS  # robot_i's lidar cap colour, reused for its series
+
+SINKS = ("save", "spawn", "connect", "memory")
+COLLISION_GROUP = 3  # MJCF geoms of group 3 are the robots' collision shapes: not drawn
+DEFAULT_GEOM_RGBA = np.array([0.5, 0.5, 0.5, 1.0])
+FLOOR_RGBA = np.array([0.80, 0.83, 0.86, 1.0])
+TRAIL_RADIUS = 0.006
+TRAIL_Z = 0.004
+COOP_WORDS = {"snowdrift": ("cleared", "pile(s) cleared"), "staghunt": ("stags", "stag hunt(s) joined")}
+
+def robot_rgba(index: int, lighten: float = 0.0) -> np.ndarray:
+    rgb = np.array(ROBOT_COLOURS[index % len(ROBOT_COLOURS)])
+    rgb = rgb + (1.0 - rgb) * lighten
+    return np.append(np.round(rgb * 255), 255).astype(np.uint8)
+
+
+# ---------------------------------------------------------------------------
+# The interface
+# ---------------------------------------------------------------------------
+class EpisodeRecorder(Protocol):
+    """What episode drivers call. ``env`` is an :class:`irmarl.env.IRMarlEnv`."""
+
+    def begin_episode(self, env, reputations, *, seed: int | None = None, frame=None) -> None: ...
+
+    def log_step(self, env, actions, rewards, infos=None, *, rescaled=None, frame=None) -> None: ...
+
+    def end_episode(self, env, next_reputations=None, reasons=None) -> None: ...
+
+    def log_iteration(self, iteration: int, metrics: Mapping[str, float]) -> None: ...
+
+    def set_iteration(self, iteration: int | None) -> None: ...
+
+    def log_text(self, text: str, level: str = "INFO") -> None: ...
+
+    def close(self) -> None: ...
+
+
+class NullRecorder:
+    """Records nothing (the default of every driver)."""
+
+    def begin_episode(self, env, reputations, *, seed=None, frame=None) -> None:
+        pass
+
+    def log_step(self, env, actions, rewards, infos=None, *, rescaled=None, frame=None) -> None:
+        pass
+
+    def end_episode(self, env, next_reputations=None, reasons=None) -> None:
+        pass
+
+    def log_iteration(self, iteration, metrics) -> None:
+        pass
+
+    def set_iteration(self, iteration) -> None:
+        pass
+
+    def log_text(self, text, level="INFO") -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+# ---------------------------------------------------------------------------
+# Geometry from the compiled MuJoCo model
+# ---------------------------------------------------------------------------
+@dataclass
+class Shapes:
+    """Visual geoms of one body tree, expressed in its root body's frame."""
+
+    boxes: list = field(default_factory=list)  # (centre, quat xyzw, half sizes, rgba)
+    cylinders: list = field(default_factory=list)  # (centre, quat, radius, length, rgba)
+    ellipsoids: list = field(default_factory=list)  # (centre, quat, half sizes, rgba)
+    capsules: list = field(default_factory=list)  # (end point, quat, radius, length, rgba)
+    meshes: list = field(default_factory=list)  # (vertices (V, 3), faces (F, 3), rgba)
+
+    def count(self) -> int:
+        return sum(len(v) for v in (self.boxes, self.cylinders, self.ellipsoids, self.capsules, self.meshes))
+
+
+def _quat_xyzw(mat: np.ndarray) -> np.ndarray:
+    import mujoco
+
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(mat, dtype=np.float64).ravel())
+    return q[[1, 2, 3, 0]]
+
+
+def _geom_rgba(model, g: int) -> np.ndarray:
+    """The colour MuJoCo draws: an explicit geom rgba, else the material's."""
+    rgba = np.asarray(model.geom_rgba[g], dtype=np.float64)
+    mat = int(model.geom_matid[g])
+    if mat >= 0 and np.allclose(rgba, DEFAULT_GEOM_RGBA):
+        rgba = np.asarray(model.mat_rgba[mat], dtype=np.float64)
+    return np.round(np.clip(rgba, 0.0, 1.0) * 255).astype(np.uint8)
+
+
+def body_shapes(model, data, root_body: int) -> Shapes:
+    """The visual geoms of the body tree rooted at ``root_body`` (0: the world body's own
+    geoms), in that body's frame, from ``data``'s current kinematics (call after mj_forward)."""
+    import mujoco
+
+    T = mujoco.mjtGeom
+    shapes = Shapes()
+    r0 = np.asarray(data.xmat[root_body]).reshape(3, 3)
+    p0 = np.asarray(data.xpos[root_body])
+    select = (model.body_rootid[model.geom_bodyid] == root_body) & (model.geom_group != COLLISION_GROUP)
+    for g in np.flatnonzero(select):
+        rot = r0.T @ np.asarray(data.geom_xmat[g]).reshape(3, 3)
+        pos = r0.T @ (np.asarray(data.geom_xpos[g]) - p0)
+        size = np.asarray(model.geom_size[g], dtype=np.float64)
+        quat, rgba, kind = _quat_xyzw(rot), _geom_rgba(model, g), int(model.geom_type[g])
+        if kind == T.mjGEOM_PLANE:
+            half_z = 0.001
+            half = np.array([size[0] or 5.0, size[1] or 5.0, half_z])
+            rgba = np.round(FLOOR_RGBA * 255).astype(np.uint8)
+            shapes.boxes.append((pos - rot @ [0.0, 0.0, half_z], quat, half, rgba))
+        elif kind == T.mjGEOM_BOX:
+            shapes.boxes.append((pos, quat, size[:3].copy(), rgba))
+        elif kind == T.mjGEOM_CYLINDER:
+            shapes.cylinders.append((pos, quat, size[0], 2.0 * size[1], rgba))
+        elif kind == T.mjGEOM_SPHERE:
+            shapes.ellipsoids.append((pos, quat, np.full(3, size[0]), rgba))
+        elif kind == T.mjGEOM_ELLIPSOID:
+            shapes.ellipsoids.append((pos, quat, size[:3].copy(), rgba))
+        elif kind == T.mjGEOM_CAPSULE:  # rerun capsules run from their origin along +z
+            shapes.capsules.append((pos - rot @ [0.0, 0.0, size[1]], quat, size[0], 2.0 * size[1], rgba))
+        elif kind == T.mjGEOM_MESH:
+            mesh = int(model.geom_dataid[g])
+            va, vn = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
+            fa, fn = model.mesh_faceadr[mesh], model.mesh_facenum[mesh]
+            verts = np.asarray(model.mesh_vert[va:va + vn], dtype=np.float64) @ rot.T + pos
+            shapes.meshes.append((verts, np.asarray(model.mesh_face[fa:fa + fn]), rgba))
+        # height fields and SDFs are not used by irmarl scenes
+    return shapes
+
+
+# ---------------------------------------------------------------------------
+# Blueprint
+# ---------------------------------------------------------------------------
+def default_blueprint(frames: bool = False, training: bool = False, arena_half: tuple[float, float] | None = None):
+    """3D arena + event log on the left; rewards (with return, actions, wheels as tabs),
+    reputations (and training curves, camera) on the right."""
+    import rerun.blueprint as rrb
+
+    eye = None
+    if arena_half is not None:
+        span = max(arena_half)
+        eye = rrb.EyeControls3D(position=[0.0, -2.2 * span, 2.4 * span], look_target=[0.0, 0.0, 0.0],
+                                eye_up=[0.0, 0.0, 1.0])
+    arena = rrb.Spatial3DView(origin="/world", name="arena", eye_controls=eye, line_grid=False) \
+        if eye is not None else rrb.Spatial3DView(origin="/world", name="arena", line_grid=False)
+    left = [arena, rrb.TextLogView(origin="/events", name="events")]
+    series = rrb.Tabs(rrb.TimeSeriesView(origin="/rewards", name="rewards (raw, rescaled)"),
+                      rrb.TimeSeriesView(origin="/return", name="return"),
+                      rrb.TimeSeriesView(origin="/action", name="grid action"),
+                      rrb.TimeSeriesView(origin="/wheels", name="wheel speeds [rad/s]"),
+                      rrb.TimeSeriesView(origin="/tracking_error", name="tracking error [m]"))
+    right = [series, rrb.TimeSeriesView(origin="/reputation", name="reputation")]
+    if training:
+        right.insert(0, rrb.Tabs(
+            rrb.TimeSeriesView(origin="/training", name="training: return",
+                               contents=["/training/return", "/training/scaled_return"]),
+            rrb.TimeSeriesView(origin="/training", name="training: reputation",
+                               contents=["/training/reputation_in_force", "/training/reputation"]),
+            rrb.TimeSeriesView(origin="/training", name="training: cooperation",
+                               contents=["/training/coop_per_episode", "/training/taken_fraction",
+                                         "/training/stags_per_episode", "/training/hares_per_episode"]),
+            rrb.TimeSeriesView(origin="/training", name="training: all")))
+    if frames:
+        right.append(rrb.Spatial2DView(origin="/camera", name="camera"))
+    layout = rrb.Horizontal(rrb.Vertical(*left, row_shares=[3, 1]), rrb.Vertical(*right), column_shares=[3, 2])
+    return rrb.Blueprint(layout, rrb.TimePanel(timeline="iteration" if training else "step"),
+                         collapse_panels=False)
+
+
+# ---------------------------------------------------------------------------
+# The rerun recorder
+# ---------------------------------------------------------------------------
+def _per_robot(values, agents: Sequence[str]) -> np.ndarray:
+    if isinstance(values, Mapping):
+        return np.array([values[a] for a in agents], dtype=np.float64)
+    return np.asarray(values, dtype=np.float64).reshape(len(agents))
+
+
+def _yaw_quats(yaw: np.ndarray) -> np.ndarray:
+    q = np.zeros((len(yaw), 4))
+    q[:, 2], q[:, 3] = np.sin(yaw / 2.0), np.cos(yaw / 2.0)
+    return q
+
+
+def _join_names(names: Sequence[str]) -> str:
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+
+
+def _reason_of(reasons, index: int, agent: str) -> str | None:
+    """A robot's rationale from whatever a norm exposes as ``last_reasons`` (dict by index or
+    name, or a sequence; for batched evaluations the last row)."""
+    if reasons is None:
+        return None
+    if isinstance(reasons, Mapping):
+        value = reasons.get(agent, reasons.get(index))
+    else:
+        seq = list(reasons)
+        if seq and isinstance(seq[0], (list, tuple)):
+            seq = list(seq[-1])
+        value = seq[index] if index < len(seq) else None
+    if value is None:
+        return None
+    return str(value).strip() or None
+
+
+@dataclass
+class _Episode:
+    index: int
+    first_step: int
+    time_offset: float
+    reputations: np.ndarray
+    steps: list = field(default_factory=list)  # global step of each row (row 0 = reset)
+    times: list = field(default_factory=list)
+    xyz: list = field(default_factory=list)  # (N, 3) per row
+    yaw: list = field(default_factory=list)  # (N,) per row
+    raw: list = field(default_factory=list)  # (N,) per action row
+    rescaled: list = field(default_factory=list)
+    actions: list = field(default_factory=list)
+    wheel_cmd: list = field(default_factory=list)  # (N, 2)
+    wheel_meas: list = field(default_factory=list)
+    tracking: list = field(default_factory=list)  # (N,) distance [m] from the target cell centre
+    texts: list = field(default_factory=list)  # (step, time, text, level)
+    coop: np.ndarray | None = None
+    returns: np.ndarray | None = None
+    terminated: bool = False
+
+
+class RerunRecorder:
+    """An :class:`EpisodeRecorder` writing one rerun recording.
+
+    sink: ``save`` (``path``, an .rrd), ``spawn`` (a viewer), ``connect`` (a running viewer or
+    server at ``url``, default rerun's local one) or ``memory`` (kept in ``self.memory``).
+    One recorder = one recording; episodes follow each other on its timelines, from
+    ``first_step`` / ``first_time`` (a resumed training run continues past its earlier file).
+    """
+
+    def __init__(self, sink: str = "save", path: str | Path | None = None, *, application_id: str = "irmarl",
+                 recording_id: str | None = None, url: str | None = None, frames: bool = False,
+                 training: bool = False, recording_name: str | None = None, first_step: int = 0,
+                 first_time: float = 0.0):
+        if sink not in SINKS:
+            raise ValueError(f"sink: must be one of {SINKS}, got {sink!r}")
+        if sink == "save" and path is None:
+            raise ValueError("sink 'save' needs a path")
+        import rerun as rr
+
+        self._rr = rr
+        self.sink, self.frames, self.training = sink, frames, training
+        self.path = None if path is None else Path(path)
+        self.rec = rr.RecordingStream(application_id, recording_id=recording_id)
+        self.rec.set_log_time_enabled(False)  # wall-clock stamps would make recordings differ run to run
+        self.memory = None
+        if sink == "save":
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.rec.save(str(self.path))
+        elif sink == "spawn":
+            self.rec.spawn()
+        elif sink == "connect":
+            self.rec.connect_grpc(url)
+        else:
+            self.memory = self.rec.memory_recording()
+        if recording_name:
+            self.rec.send_recording_name(recording_name)
+        self._blueprint_sent = False
+        self._scene_logged = False
+        self._step = int(first_step) - 1  # the next episode's reset state goes to first_step
+        self._time = float(first_time)
+        self._episode_count = 0
+        self._iteration: int | None = None
+        self._ep: _Episode | None = None
+        self._closed = False
+
+    # --- helpers --------------------------------------------------------------------
+    def _send_blueprint(self, arena_half=None) -> None:
+        if not self._blueprint_sent:
+            self.rec.send_blueprint(default_blueprint(self.frames, self.training, arena_half),
+                                    make_active=True, make_default=True)
+            self._blueprint_sent = True
+
+    def _set_time(self, step: int, time: float, episode: int) -> None:
+        rec = self.rec
+        rec.reset_time()
+        rec.set_time("step", sequence=step)
+        rec.set_time("sim_time", duration=time)
+        rec.set_time("episode", sequence=episode)
+        if self._iteration is not None:
+            rec.set_time("iteration", sequence=self._iteration)
+
+    def _log_shapes(self, path: str, shapes: Shapes, static: bool) -> None:
+        rr, rec = self._rr, self.rec
+        if shapes.boxes:
+            c, q, h, col = zip(*shapes.boxes)
+            rec.log(f"{path}/boxes", rr.Boxes3D(centers=c, quaternions=q, half_sizes=h, colors=col,
+                                                fill_mode="solid"), static=static)
+        if shapes.cylinders:
+            c, q, r, ln, col = zip(*shapes.cylinders)
+            rec.log(f"{path}/cylinders", rr.Cylinders3D(centers=c, quaternions=q, radii=r, lengths=ln,
+                                                        colors=col, fill_mode="solid"), static=static)
+        if shapes.ellipsoids:
+            c, q, h, col = zip(*shapes.ellipsoids)
+            rec.log(f"{path}/ellipsoids", rr.Ellipsoids3D(centers=c, quaternions=q, half_sizes=h, colors=col,
+                                                          fill_mode="solid"), static=static)
+        if shapes.capsules:
+            c, q, r, ln, col = zip(*shapes.capsules)
+            rec.log(f"{path}/capsules", rr.Capsules3D(translations=c, quaternions=q, radii=r, lengths=ln,
+                                                      colors=col, fill_mode="solid"), static=static)
+        for k, (verts, faces, col) in enumerate(shapes.meshes):
+            rec.log(f"{path}/mesh_{k}", rr.Mesh3D(vertex_positions=verts, triangle_indices=faces,
+                                                  albedo_factor=col), static=static)
+
+    def _geometry_world(self, env):
+        """The compiled model to take shapes from: the env's own (physics) or, for the grid
+        backend or before any reset, a separate PhysicsWorld of the same config (never stepped)."""
+        if env.backend == "physics" and env.state is not None:
+            return env.world  # its kinematics are current (reset ran mj_forward); only read here
+        import mujoco
+
+        from irmarl.physics.world import PhysicsWorld
+
+        world = PhysicsWorld(env.config, env.game.item_kinds)
+        mujoco.mj_forward(world.model, world.data)
+        return world
+
+    def _log_scene(self, env) -> None:
+        from irmarl.geometry import arena_half_extents
+
+        rr, rec = self._rr, self.rec
+        cfg = env.config
+        self._send_blueprint(arena_half_extents(cfg.height, cfg.width))
+        world = self._geometry_world(env)
+        model, data = world.model, world.data
+        self._log_shapes("/world/arena", body_shapes(model, data, 0), static=True)
+        self.agents = list(env.possible_agents)
+        self.backend = env.backend
+        for i, agent in enumerate(self.agents):
+            root = model.body(f"{agent}/").id
+            self._log_shapes(f"/world/robots/{agent}/geometry", body_shapes(model, data, root), static=True)
+            rec.log(f"/world/robots/{agent}/label", rr.Points3D([[0.0, 0.0, 0.24]], radii=0.004, labels=[agent],
+                                                              colors=[robot_rgba(i)], show_labels=True), static=True)
+            colour, light = robot_rgba(i), robot_rgba(i, 0.5)
+            for path, col, name in ((f"/rewards/raw/{agent}", colour, f"{agent} raw"),
+                                    (f"/rewards/rescaled/{agent}", light, f"{agent} rescaled"),
+                                    (f"/return/{agent}", colour, agent),
+                                    (f"/reputation/{agent}", colour, agent),
+                                    (f"/action/{agent}", colour, f"{agent} (0 stay 1 N 2 S 3 E 4 W)")):
+                step_like = path.startswith(("/reputation", "/action"))
+                rec.log(path, rr.SeriesLines(colors=[col], names=[name], widths=[2.0],
+                                             interpolation_mode="StepAfter" if step_like else None),
+                        static=True)
+            if env.backend == "physics":
+                for side in ("left", "right"):
+                    rec.log(f"/wheels/{agent}/cmd_{side}", rr.SeriesLines(
+                        colors=[light], names=[f"{agent} {side} command"], widths=[1.5]), static=True)
+                    rec.log(f"/wheels/{agent}/measured_{side}", rr.SeriesLines(
+                        colors=[colour], names=[f"{agent} {side} measured"], widths=[2.0]), static=True)
+        kinds = list(env.game.item_kinds)
+        self.item_kinds = kinds
+        self.item_labels = [f"{kind} {kinds[:j].count(kind)}" for j, kind in enumerate(kinds)]
+        self.item_shapes = [body_shapes(model, data, model.body(f"item_{j}/").id) for j in range(len(kinds))]
+        for shapes in self.item_shapes:  # an item hidden at this moment (alpha 0) is drawn opaque
+            for group in (shapes.boxes, shapes.cylinders, shapes.ellipsoids, shapes.capsules, shapes.meshes):
+                for entry in group:
+                    entry[-1][3] = 255
+        self.game_name = env.game.name
+        self._scene_logged = True
+
+    def _robot_pose(self, env, ep: _Episode) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 3) positions and (N,) yaws: the physics poses, or grid cell centres facing the
+        last move (east before any)."""
+        cfg = env.config
+        if env.backend == "physics":
+            poses = env.world.poses()
+            return np.column_stack([poses[:, :2], np.zeros(len(poses))]), poses[:, 2].copy()
+        xy = cell_to_xy(env.state.robot_cells[0], cfg.height, cfg.width)
+        if ep.xyz:
+            yaw = ep.yaw[-1].copy()
+            delta = xy - ep.xyz[-1][:, :2]
+            moved = np.abs(delta).sum(1) > 1e-9
+            yaw[moved] = np.arctan2(delta[moved, 1], delta[moved, 0])
+        else:
+            yaw = np.zeros(len(xy))
+        return np.column_stack([xy, np.zeros(len(xy))]), yaw
+
+    def _sim_time(self, env) -> float:
+        if env.backend == "physics":
+            return float(env.world.data.time)
+        return float(env.state.steps[0]) * env.config.control_period
+
+    def _add_row(self, env, ep: _Episode) -> None:
+        xyz, yaw = self._robot_pose(env, ep)
+        ep.steps.append(self._step)
+        ep.times.append(ep.time_offset + self._sim_time(env))
+        ep.xyz.append(xyz)
+        ep.yaw.append(yaw)
+
+    def _text(self, ep: _Episode, kind: str, text: str, level: str = "INFO") -> None:
+        ep.texts.append((kind, ep.steps[-1], ep.times[-1], text, level))
+
+    def _log_frame(self, ep: _Episode, frame) -> None:
+        if frame is not None:
+            self._set_time(ep.steps[-1], ep.times[-1], ep.index)
+            self.rec.log("/camera/topdown", self._rr.Image(np.asarray(frame)))
+
+    # --- EpisodeRecorder ------------------------------------------------------------
+    def set_iteration(self, iteration: int | None) -> None:
+        self._iteration = None if iteration is None else int(iteration)
+
+    def prepare(self, env) -> None:
+        """Send the blueprint and the static scene (arena, robot geometry) now rather than at
+        the first episode; for the grid backend this compiles a PhysicsWorld for the shapes."""
+        if not self._scene_logged:
+            self._log_scene(env)
+
+    def begin_episode(self, env, reputations, *, seed: int | None = None, frame=None) -> None:
+        if self._ep is not None:
+            self.end_episode(env)
+        self.prepare(env)
+        rr, rec = self._rr, self.rec
+        n = len(self.agents)
+        self._step += 1
+        ep = _Episode(self._episode_count, self._step, self._time,
+                      np.asarray(reputations, dtype=np.float64).reshape(n).copy())
+        self._episode_count += 1
+        ep.coop = np.zeros(n)
+        ep.returns = np.zeros(n)
+        self._ep = ep
+        self._alive = env.state.item_alive[0].copy()
+        self._add_row(env, ep)
+        self._set_time(ep.first_step, ep.times[0], ep.index)
+        cfg = env.config
+        item_xy = cell_to_xy(env.state.item_cells[0], cfg.height, cfg.width)
+        for j, shapes in enumerate(self.item_shapes):
+            path = f"/world/items/item_{j}"
+            rec.log(path, rr.Transform3D(translation=[*item_xy[j], 0.0]))
+            self._log_shapes(f"{path}/geometry", shapes, static=False)
+            rec.log(f"{path}/label", rr.Points3D([[0.0, 0.0, 0.15]], radii=0.003, labels=[self.item_labels[j]],
+                                                 colors=[[60, 60, 60, 255]], show_labels=True))
+        reps = ", ".join(f"{a} {r:g}" for a, r in zip(self.agents, ep.reputations))
+        self._text(ep, "episode", f"episode {ep.index} begins ({env.backend} backend"
+                   + (f", seed {seed}" if seed is not None else "") + f"); reputations: {reps}")
+        self._log_frame(ep, frame)
+
+    def log_step(self, env, actions, rewards, infos=None, *, rescaled=None, frame=None) -> None:
+        ep = self._ep
+        if ep is None:
+            raise RuntimeError("log_step: call begin_episode first")
+        agents = self.agents
+        self._step += 1
+        self._add_row(env, ep)
+        raw = _per_robot(rewards, agents)
+        ep.raw.append(raw)
+        ep.returns += raw
+        ep.rescaled.append(raw.copy() if rescaled is None else _per_robot(rescaled, agents))
+        ep.actions.append(_per_robot(actions, agents))
+        if env.backend == "physics":
+            ep.wheel_cmd.append(np.array(env.world.last_wheel_commands, dtype=np.float64))
+            ep.wheel_meas.append(np.array(env.world.wheel_speeds(), dtype=np.float64))
+            error = getattr(env.world, "last_tracking_error", None)  # newer PhysicsWorld only
+            if error is not None:
+                ep.tracking.append(np.array(error, dtype=np.float64).reshape(len(agents)))
+        coop_key = COOP_WORDS.get(self.game_name, (None,))[0]
+        if infos is not None and coop_key is not None:
+            ep.coop += [float(infos[a].get(coop_key, 0)) for a in agents]
+        self._log_takes(env, ep)
+        ep.terminated = not bool(env.state.item_alive[0].any())
+        self._log_frame(ep, frame)
+
+    def _log_takes(self, env, ep: _Episode) -> None:
+        state = env.state
+        alive = state.item_alive[0]
+        taken = np.flatnonzero(self._alive & ~alive)
+        if not taken.size:
+            return
+        self._set_time(ep.steps[-1], ep.times[-1], ep.index)
+        cells, items = state.robot_cells[0], state.item_cells[0]
+        reach = getattr(env.config, "stag_reach", 0)
+        for j in taken:
+            kind = self.item_kinds[j]
+            dist = np.abs(cells - items[j]).sum(1)
+            who = [self.agents[i] for i in np.flatnonzero(dist <= (reach if kind == "stag" else 0))]
+            verb = "cleared" if kind == "pile" else "caught"
+            self._text(ep, "takes", f"{_join_names(who) if who else 'nobody'} {verb} {self.item_labels[j]}")
+            self.rec.log(f"/world/items/item_{j}", self._rr.Clear(recursive=True))
+        self._alive = alive.copy()
+
+    def end_episode(self, env, next_reputations=None, reasons=None) -> None:
+        ep = self._ep
+        if ep is None:
+            return
+        agents, length = self.agents, len(ep.steps) - 1
+        how = "every item taken" if ep.terminated else "step limit"
+        rets = ", ".join(f"{a} {r:g}" for a, r in zip(agents, ep.returns))
+        self._text(ep, "episode", f"episode {ep.index} ended after {length} steps ({how}); returns: {rets}")
+        word = COOP_WORDS.get(self.game_name, (None, "cooperative acts"))[1]
+        if next_reputations is not None:
+            nxt = np.asarray(next_reputations, dtype=np.float64).reshape(len(agents))
+            for i, agent in enumerate(agents):
+                if not math.isclose(nxt[i], ep.reputations[i], abs_tol=1e-6):
+                    level = "WARN" if nxt[i] < ep.reputations[i] else "INFO"
+                    self._text(ep, "reputation", f"{agent} reputation {ep.reputations[i]:g} -> {nxt[i]:g} "
+                               f"({ep.coop[i]:g} {word} this episode)", level)
+        for i, agent in enumerate(agents):
+            reason = _reason_of(reasons, i, agent)
+            if reason:
+                self._text(ep, "norm", f"{agent} norm rationale: {reason}", "DEBUG")
+        self._flush_episode(ep)
+        self._time = ep.times[-1] + env.config.control_period
+        self._ep = None
+
+    def _flush_episode(self, ep: _Episode) -> None:
+        rr, rec = self._rr, self.rec
+        k = len(ep.steps)
+        steps, times = np.asarray(ep.steps, np.int64), np.asarray(ep.times, np.float64)
+
+        def index(rows: slice):
+            cols = [rr.TimeColumn("step", sequence=steps[rows]), rr.TimeColumn("sim_time", duration=times[rows]),
+                    rr.TimeColumn("episode", sequence=np.full(len(steps[rows]), ep.index))]
+            if self._iteration is not None:
+                cols.append(rr.TimeColumn("iteration", sequence=np.full(len(steps[rows]), self._iteration)))
+            return cols
+
+        every, acted = index(slice(None)), index(slice(1, None))
+        xyz, yaw = np.stack(ep.xyz), np.stack(ep.yaw)  # (k, N, 3), (k, N)
+        for i, agent in enumerate(self.agents):
+            rec.send_columns(f"/world/robots/{agent}", indexes=every,
+                             columns=rr.Transform3D.columns(translation=xyz[:, i], quaternion=_yaw_quats(yaw[:, i])))
+            path = xyz[:, i].copy()
+            path[:, 2] = TRAIL_Z
+            rec.send_columns(f"/world/trails/{agent}", indexes=every, columns=rr.LineStrips3D.columns(
+                strips=[path[:r + 1] for r in range(k)], colors=np.tile(robot_rgba(i), (k, 1)),
+                radii=np.full(k, TRAIL_RADIUS)))
+            rec.send_columns(f"/reputation/{agent}", indexes=every,
+                             columns=rr.Scalars.columns(scalars=np.full(k, ep.reputations[i])))
+            if k > 1:
+                raw = np.stack(ep.raw)[:, i]
+                rec.send_columns(f"/return/{agent}", indexes=every,
+                                 columns=rr.Scalars.columns(scalars=np.concatenate([[0.0], np.cumsum(raw)])))
+                for name, values in (("/rewards/raw", ep.raw), ("/rewards/rescaled", ep.rescaled),
+                                     ("/action", ep.actions)):
+                    rec.send_columns(f"{name}/{agent}", indexes=acted,
+                                     columns=rr.Scalars.columns(scalars=np.stack(values)[:, i]))
+                if ep.wheel_cmd:
+                    cmd, meas = np.stack(ep.wheel_cmd)[:, i], np.stack(ep.wheel_meas)[:, i]
+                    for side, col in (("left", 0), ("right", 1)):
+                        rec.send_columns(f"/wheels/{agent}/cmd_{side}", indexes=acted,
+                                         columns=rr.Scalars.columns(scalars=cmd[:, col]))
+                        rec.send_columns(f"/wheels/{agent}/measured_{side}", indexes=acted,
+                                         columns=rr.Scalars.columns(scalars=meas[:, col]))
+                if len(ep.tracking) == k - 1:
+                    rec.send_columns(f"/tracking_error/{agent}", indexes=acted,
+                                     columns=rr.Scalars.columns(scalars=np.stack(ep.tracking)[:, i]))
+        for kind in sorted({t[0] for t in ep.texts}):
+            _, t_steps, t_times, texts, levels = zip(*(t for t in ep.texts if t[0] == kind))
+            idx = [rr.TimeColumn("step", sequence=t_steps), rr.TimeColumn("sim_time", duration=t_times),
+                   rr.TimeColumn("episode", sequence=np.full(len(texts), ep.index))]
+            if self._iteration is not None:
+                idx.append(rr.TimeColumn("iteration", sequence=np.full(len(texts), self._iteration)))
+            rec.send_columns(f"/events/{kind}", indexes=idx, columns=rr.TextLog.columns(text=texts, level=levels))
+
+    # --- training ---------------------------------------------------------------------
+    def log_iteration(self, iteration: int, metrics: Mapping[str, Any]) -> None:
+        """Every finite numeric metric as ``/training/<key>`` on the ``iteration`` timeline."""
+        rr, rec = self._rr, self.rec
+        self._send_blueprint()
+        rec.reset_time()
+        rec.set_time("iteration", sequence=int(iteration))
+        for key, value in metrics.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+                continue
+            if not math.isfinite(float(value)) or key == "iteration":
+                continue
+            m = re.fullmatch(r"(.+)_robot_(\d+)", key)
+            path = f"/training/{m.group(1)}/robot_{m.group(2)}" if m else f"/training/{key}"
+            rec.log(path, rr.Scalars(float(value)))
+
+    def log_text(self, text: str, level: str = "INFO") -> None:
+        """An event at the current iteration (training) or after the last step."""
+        self.rec.reset_time()
+        if self._iteration is not None:
+            self.rec.set_time("iteration", sequence=self._iteration)
+        if self._step >= 0:
+            self.rec.set_time("step", sequence=max(self._step, 0))
+        self.rec.log("/events/training", self._rr.TextLog(text, level=level))
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        if self._ep is not None:
+            self._flush_episode(self._ep)
+            self._ep = None
+        self._send_blueprint()
+        self._closed = True
+        try:
+            self.rec.flush(timeout_sec=30.0)
+        except RuntimeError as err:  # spawn/connect with no viewer reachable: the data is dropped
+            import warnings
+
+            warnings.warn(f"rerun: could not deliver the recording ({err})")
+        if self.sink == "save":
+            self.rec.disconnect()
+
+    def __enter__(self) -> "RerunRecorder":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,203 @@
+"""rerun recordings: written, then read back with rerun's own reader (a catalog server on 127.0.0.1)."""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+rr = pytest.importorskip("rerun")
+pytest.importorskip("datafusion")  # the reader needs rerun-sdk[catalog]
+
+import irmarl  # noqa: E402
+from irmarl.cli import main as cli  # noqa: E402
+from irmarl.config import make_config  # noqa: E402
+from irmarl.constants import ACTION_DELTAS  # noqa: E402
+from irmarl.evaluate import RandomPolicy  # noqa: E402
+from irmarl.ippo import Args  # noqa: E402
+from irmarl.record import run_episodes  # noqa: E402
+from irmarl.viz.rerun_log import RerunRecorder  # noqa: E402
+
+CONFIG = make_config("ssg", num_robots=2, num_piles=2, height=4, width=4, max_steps=6)
+ARGS = Args(game="snowdrift", norm="threshold", norm_threshold=1.0, initial_reputation="bad")
+
+
+def read(folder, index="step", **kw):
+    """All rows of the recordings in ``folder`` on ``index``, as pandas (one row per index value)."""
+    server = rr.server.Server(host="127.0.0.1", datasets={"runs": str(folder)})
+    client = server.client()  # keep the client alive while the query runs
+    return client.get_dataset("runs").reader(index=index, **kw).to_pandas()
+
+
+def column(df, entity, component):
+    return df[f"{entity}:{component}"]
+
+
+def values(df, entity, component):
+    """The single value of ``entity:component`` at every row, stacked."""
+    return np.stack([np.asarray(v)[0] for v in column(df, entity, component)])
+
+
+class WalkToPiles:
+    """Scripted: every robot steps toward the nearest live pile (reads the env's grid state)."""
+
+    def __init__(self, env):
+        self.env = env
+
+    def __call__(self, obs, rng, greedy=False):
+        s = self.env.state
+        live = s.item_cells[0][s.item_alive[0]]
+        actions = []
+        for cell in s.robot_cells[0]:
+            if not len(live):
+                actions.append(0)
+                continue
+            target = live[np.abs(live - cell).sum(1).argmin()]
+            gains = [np.abs(target - (cell + d)).sum() for d in ACTION_DELTAS]
+            actions.append(int(np.argmin(gains)))
+        return np.array(actions)
+
+
+@pytest.fixture(scope="module")
+def physics_recording(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("physics")
+    env = irmarl.make_env("ssg", backend="physics", **dataclasses.asdict(CONFIG))
+    with RerunRecorder("save", folder / "episode.rrd") as rec:
+        traces = run_episodes(WalkToPiles(env), CONFIG, ARGS, episodes=2, seed=4, recorder=rec, env=env)
+    env.close()
+    return folder, traces, read(folder), read(folder, include_tombstone_columns=True)
+
+
+def test_robot_transforms_one_row_per_step_equal_the_physics_poses(physics_recording):
+    _, traces, df, _ = physics_recording
+    steps = sum(len(t.poses) for t in traces)
+    poses = np.concatenate([t.poses for t in traces])  # env.world.poses() after reset and each step
+    assert list(df["step"]) == list(range(steps))
+    for i in range(CONFIG.num_robots):
+        entity = f"/world/robots/robot_{i}"
+        xyz = values(df, entity, "Transform3D:translation")
+        quat = values(df, entity, "Transform3D:quaternion")  # x y z w
+        assert xyz.shape == (steps, 3)
+        np.testing.assert_allclose(xyz[:, :2], poses[:, i, :2], atol=1e-6)
+        yaw = 2 * np.arctan2(quat[:, 2], quat[:, 3])
+        np.testing.assert_allclose(np.angle(np.exp(1j * (yaw - poses[:, i, 2]))), 0, atol=1e-5)
+        geometry = df[f"{entity}/geometry/boxes:Boxes3D:half_sizes"].iloc[0]
+        assert len(geometry) >= 10  # the Burger's plates, boards, motors from the compiled model
+
+
+def test_series_match_what_was_computed(physics_recording):
+    _, traces, df, _ = physics_recording
+    reps = np.concatenate([np.repeat(t.reputations[None], len(t.poses), 0) for t in traces])
+    acted = np.concatenate([np.arange(1, len(t.poses)) + sum(len(u.poses) for u in traces[:k])
+                            for k, t in enumerate(traces)])
+    raw, scaled = np.concatenate([t.rewards for t in traces]), np.concatenate([t.rescaled for t in traces])
+    actions = np.concatenate([t.actions for t in traces])
+    assert len(np.unique(reps)) == 2  # everyone starts bad; the clearers turn good for episode 1
+    for i in range(CONFIG.num_robots):
+        a = f"robot_{i}"
+        np.testing.assert_allclose(values(df, f"/reputation/{a}", "Scalars:scalars"), reps[:, i])
+        rows = df.set_index("step").loc[acted]
+        np.testing.assert_allclose(values(rows, f"/rewards/raw/{a}", "Scalars:scalars"), raw[:, i])
+        np.testing.assert_allclose(values(rows, f"/rewards/rescaled/{a}", "Scalars:scalars"), scaled[:, i])
+        np.testing.assert_array_equal(values(rows, f"/action/{a}", "Scalars:scalars"), actions[:, i])
+        for series in ("cmd_left", "measured_right"):
+            assert np.isfinite(values(rows, f"/wheels/{a}/{series}", "Scalars:scalars")).all()
+        if f"/tracking_error/{a}:Scalars:scalars" in df:  # PhysicsWorld.last_tracking_error, when present
+            assert (values(rows, f"/tracking_error/{a}", "Scalars:scalars") < 0.15).all()
+        trail = df[f"/world/trails/{a}:LineStrips3D:strips"].iloc[len(traces[0].poses) - 1][0]
+        assert len(trail) == len(traces[0].poses)  # the whole first episode's path
+
+
+def test_a_cleared_pile_is_cleared_at_its_step(physics_recording):
+    _, traces, df, tomb = physics_recording
+    first = traces[0]
+    assert (first.taken_at > 0).any(), "the scripted robots should clear a pile"
+    for j, t in enumerate(first.taken_at):
+        clear = tomb[f"/world/items/item_{j}:Clear:is_recursive"]
+        cleared_steps = [int(s) for s, v in zip(tomb["step"], clear) if v is not None and len(v)]
+        in_first = [s for s in cleared_steps if s < len(first.poses)]
+        assert in_first == ([int(t)] if t > 0 else [])
+        shape = tomb[f"/world/items/item_{j}/geometry/ellipsoids:Ellipsoids3D:half_sizes"]
+        assert len(shape.iloc[0]) == 2  # pile mound + cap logged at the episode start
+        if t > 0:
+            text = df.set_index("step").loc[int(t), "/events/takes:TextLog:text"]
+            assert text is not None and f"cleared pile {j}" in text[0]
+
+
+def test_recording_does_not_change_the_simulation(tmp_path):
+    config = make_config("ssg", num_robots=2, num_piles=2, height=4, width=4, max_steps=5)
+    for backend in ("physics", "grid"):
+        off = run_episodes(RandomPolicy(2), config, ARGS, backend=backend, seed=11)
+        with RerunRecorder("save", tmp_path / f"{backend}.rrd") as rec:
+            on = run_episodes(RandomPolicy(2), config, ARGS, backend=backend, seed=11, recorder=rec)
+        np.testing.assert_array_equal(on[0].actions, off[0].actions)
+        np.testing.assert_array_equal(on[0].cells, off[0].cells)
+        if backend == "physics":
+            np.testing.assert_array_equal(on[0].poses, off[0].poses)
+
+
+def test_record_cli_writes_a_laid_out_recording(tmp_path, capsys):
+    out = tmp_path / "rec" / "random.rrd"
+    assert cli(["record", "--random", "--game", "ssh", "--out", str(out), "--seed", "2",
+                "--env", "max_steps=4", "--env", "num_robots=2"]) == 0
+    assert "wrote" in capsys.readouterr().out
+    df = read(out.parent)
+    assert list(df["step"]) == list(range(5))
+    assert "/world/items/item_5/geometry/capsules:Capsules3D:lengths" in df.columns  # a stag's antlers
+    exe = shutil.which("rerun")
+    if exe:  # the blueprint travels with the file
+        dump = subprocess.run([exe, "rrd", "print", "-vvv", str(out)], capture_output=True, text=True).stdout
+        assert "Blueprint" in dump
+        for view in ("3D", "TimeSeries", "TextLog"):
+            assert view in dump
+    assert cli(["replay", str(tmp_path / "missing.rrd")]) == 2
+
+
+def test_train_with_rerun_save_writes_an_iteration_timeline(tmp_path):
+    from irmarl.resources import train_config
+    from irmarl.run_config import load_run_config
+    from irmarl.runs import train
+
+    args, env = load_run_config(train_config("ssg_irppo"), [
+        "--num_envs", "4", "--num_steps", "10", "--num_minibatches", "2", "--update_epochs", "1",
+        "--env.max_steps", "10", "--quiet", "true", "--runs_dir", str(tmp_path), "--name", "viz",
+        "--total_steps", "160", "--rerun", "save", "--rerun_eval_every", "2"])
+    out = train(args, env)
+    assert (out / "training.rrd").is_file()
+    curves = read(out, index="iteration")
+    assert [int(i) for i in curves["iteration"]] == [1, 2, 3, 4]
+    assert np.isfinite(values(curves, "/training/return", "Scalars:scalars")).all()
+    assert "/training/reputation_in_force:Scalars:scalars" in curves.columns
+    episodes = read(out, index="step")
+    assert len(episodes) == 2 * (env.max_steps + 1)  # evaluation episodes at iterations 2 and 4
+    assert "/world/robots/robot_0:Transform3D:translation" in episodes.columns
+
+
+class ReasoningNorm:
+    """A stand-in for the LLM norm: everyone good, with a rationale in ``last_reasons``."""
+
+    def __call__(self, data):
+        self.last_reasons = {"robot_0": "joined the stag hunt", 1: "helped robot_0"}
+        return np.ones_like(data.coop, dtype=np.float32)
+
+
+def test_stag_hunt_events_frames_and_norm_rationale(tmp_path):
+    config = make_config("ssh", num_robots=2, num_hares=0, num_stags=1, height=4, width=4, max_steps=8)
+    args = Args(game="staghunt", initial_reputation="bad")
+    env = irmarl.make_env("ssh", backend="grid", render_mode="rgb_array", **dataclasses.asdict(config))
+    with RerunRecorder("save", tmp_path / "ssh.rrd", frames=True) as rec:
+        traces = run_episodes(WalkToPiles(env), config, args, seed=1, recorder=rec, env=env, frames=True,
+                              norm=ReasoningNorm())
+    env.close()
+    t = int(traces[0].taken_at[0])
+    assert t > 0, "both scripted robots should reach the stag"
+    df = read(tmp_path).set_index("step")
+    assert df.loc[t, "/events/takes:TextLog:text"][0] == "robot_0 and robot_1 caught stag 0"
+    notes = df.loc[t, "/events/norm:TextLog:text"][0]  # one row per step: the last note of the step
+    assert "norm rationale: helped robot_0" in notes
+    assert df.loc[t, "/events/reputation:TextLog:text"][0].startswith("robot_1 reputation 0 -> 1")
+    frames = df["/camera/topdown:Image:format"]
+    assert frames.notna().all() and frames.iloc[0][0]["width"] == 480
