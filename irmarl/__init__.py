@@ -6,9 +6,11 @@ __all__ = ["ConfigError", "SnowdriftConfig", "StagHuntConfig", "make_config", "m
 __version__ = "0.1.0"
 
 
-def make_env(game: str, backend: str = "grid", render_mode: str | None = None, **config):
+def make_env(game: str, backend: str = "grid", render_mode: str | None = None, randomization=None, **config):
     """Create a PettingZoo ``ParallelEnv`` of ``game`` ("snowdrift"/"ssg" or "staghunt"/"ssh")
-    on ``backend`` ("grid" or "physics"); ``config`` fields go to the game's config dataclass."""
+    on ``backend`` ("grid" or "physics"); ``config`` fields go to the game's config dataclass.
+    ``randomization``: an optional physics RandomizationConfig (off by default)."""
     from irmarl.env import IRMarlEnv
 
-    return IRMarlEnv(make_config(game, **config), backend=backend, render_mode=render_mode)
+    return IRMarlEnv(make_config(game, **config), backend=backend, render_mode=render_mode,
+                     randomization=randomization)

@@ -1,9 +1,14 @@
-"""``irmarl`` command line: train, eval, reproduce, export-scene, bench.
+"""``irmarl`` command line: train, eval, reproduce, export-scene, bench, record, replay.
 
     irmarl train train/ssg_irppo.toml --seed 2 --env.cost 2 [--resume]
     irmarl eval runs/ssg_irppo/seed1/checkpoint.pt --backend physics --episodes 5
     irmarl reproduce fig2            # also: phase, ssh
     irmarl export-scene scene_out/ --game ssg
+    irmarl record runs/ssg_irppo/seed1/checkpoint.pt --out episode.rrd --backend physics   # or --random
+    irmarl replay episode.rrd        # the rerun viewer (record/replay need the rerun extra)
+    irmarl eval CHECKPOINT --backend physics --randomize [--rand friction=0.4 ...]   # nominal vs randomized
+    irmarl export CHECKPOINT --out exported/            # TorchScript + ONNX, checked against torch
+    irmarl deploy-sim CHECKPOINT|policy.onnx|--scripted [--process] [--randomize]   # UDP deployment loop
 """
 
 from __future__ import annotations
@@ -43,14 +48,28 @@ def _eval(argv: list[str]) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--greedy", action="store_true", help="argmax actions instead of sampling")
     parser.add_argument("--random", action="store_true", help="also evaluate a uniform random policy")
+    parser.add_argument("--randomize", action="store_true", help="physics: report the metrics without and with "
+                        "domain randomization side by side")
+    parser.add_argument("--rand", action="append", default=[], metavar="FIELD=VALUE",
+                        help="a randomization range (irmarl.physics.randomize.RandomizationConfig), repeatable")
     a = parser.parse_args(argv)
-    from irmarl.evaluate import RandomPolicy, TrainedPolicy, evaluate
+    from irmarl.evaluate import RandomPolicy, TrainedPolicy, evaluate, evaluate_randomized
 
+    if (a.randomize or a.rand) and a.backend != "physics":
+        raise ConfigError("randomize", "needs --backend physics")
     policy = TrainedPolicy.load(a.checkpoint)
-    rows = {"policy": evaluate(policy, policy.env_config, policy.args, a.backend, a.episodes, a.seed, a.greedy)}
+    policies = {"policy": (policy, a.greedy)}
     if a.random:
-        rows["random"] = evaluate(RandomPolicy(policy.env_config.num_robots), policy.env_config, policy.args,
-                                  a.backend, a.episodes, a.seed)
+        policies["random"] = (RandomPolicy(policy.env_config.num_robots), False)
+    rows = {}
+    for name, (pol, greedy) in policies.items():
+        if a.randomize or a.rand:
+            from irmarl.physics.randomize import RandomizationConfig
+
+            rows[name] = evaluate_randomized(pol, policy.env_config, policy.args, a.episodes, a.seed, greedy,
+                                             RandomizationConfig.from_overrides(a.rand))
+        else:
+            rows[name] = evaluate(pol, policy.env_config, policy.args, a.backend, a.episodes, a.seed, greedy)
     print(json.dumps(rows, indent=2))
     return 0
 
@@ -80,19 +99,29 @@ def _reproduce(argv: list[str]) -> int:
 def _export(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="irmarl export-scene",
                                      description="Write an assembled scene to standalone MJCF (for mujoco.viewer).")
-    parser.add_argument("out_dir")
+    parser.add_argument("out", help="an .xml file, or a folder to write <folder>/irmarl_<game>.xml into")
     parser.add_argument("--game", default="ssg")
     parser.add_argument("--num_robots", type=int, default=None)
     a = parser.parse_args(argv)
+    from irmarl.config import game_name as config_game_name
     from irmarl.config import make_config
     from irmarl.physics.scene import export_scene
     from irmarl.rules import make_game
 
     fields = {} if a.num_robots is None else {"num_robots": a.num_robots}
     config = make_config(a.game, **fields)
-    path = export_scene(config, make_game(config).item_kinds, a.out_dir)
+    from pathlib import Path
+
+    out = Path(a.out) if a.out.endswith(".xml") else Path(a.out) / f"irmarl_{config_game_name(a.game)}.xml"
+    path = export_scene(config, make_game(config).item_kinds, out)
     print(f"wrote {path}\nview it with: python -m mujoco.viewer --mjcf={path}")
     return 0
+
+
+def _sweep(argv: list[str]) -> int:
+    from irmarl import sweep
+
+    return sweep.main(argv)
 
 
 def _bench(argv: list[str]) -> int:
@@ -101,7 +130,69 @@ def _bench(argv: list[str]) -> int:
     return bench.main(argv) or 0
 
 
-COMMANDS = {"train": _train, "eval": _eval, "reproduce": _reproduce, "export-scene": _export, "bench": _bench}
+def _record(argv: list[str]) -> int:
+    from irmarl.record import record_main
+
+    return record_main(argv)
+
+
+def _replay(argv: list[str]) -> int:
+    from irmarl.record import replay_main
+
+    return replay_main(argv)
+
+
+def _export_policy(argv: list[str]) -> int:
+    from irmarl.export import main as export_main
+
+    return export_main(argv)
+
+
+def _deploy_sim(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="irmarl deploy-sim", description="Run a policy through the UDP "
+                                     "deployment loop against simulated robots (127.0.0.1) and compare the "
+                                     "episode with the same policy run directly in the physics env.")
+    parser.add_argument("policy", nargs="?", help="a checkpoint, or an exported policy.onnx")
+    parser.add_argument("--scripted", action="store_true", help="the nearest-item bring-up policy instead")
+    parser.add_argument("--game", default="ssg", help="with --scripted")
+    parser.add_argument("--config", default="{}", help="with --scripted: env config fields as JSON")
+    parser.add_argument("--seed", type=int, default=0, help="episode layout seed")
+    parser.add_argument("--greedy", action="store_true", help="argmax actions (default: sample, same seed)")
+    parser.add_argument("--process", action="store_true", help="the robots in a separate process")
+    parser.add_argument("--randomize", action="store_true", help="domain randomization on the robots")
+    parser.add_argument("--rand", action="append", default=[], metavar="FIELD=VALUE")
+    a = parser.parse_args(argv)
+    from irmarl.config import make_config
+    from irmarl.deploy.e2e import deploy_sim
+    from irmarl.physics.randomize import RandomizationConfig
+
+    if a.scripted:
+        from irmarl.deploy.runtime import NearestItemPolicy
+        from irmarl.rules import make_game
+
+        config = make_config(a.game, **json.loads(a.config))
+        policy = NearestItemPolicy(config, len(make_game(config).item_kinds))
+    elif a.policy is None:
+        raise ConfigError("policy", "give a checkpoint or policy.onnx, or --scripted")
+    elif a.policy.endswith(".onnx"):
+        from irmarl.export import OnnxPolicy
+
+        policy = OnnxPolicy(a.policy)
+        config = policy.env_config
+    else:
+        from irmarl.evaluate import TrainedPolicy
+
+        policy = TrainedPolicy.load(a.policy)
+        config = policy.env_config
+    rand = RandomizationConfig.from_overrides(a.rand) if (a.randomize or a.rand) else None
+    report = deploy_sim(policy, config, a.seed, a.greedy or a.scripted, randomization=rand, process=a.process)
+    print(json.dumps(report, indent=2))
+    return 0 if report["items_match"] and report["cells_match"] else 1
+
+
+COMMANDS = {"train": _train, "eval": _eval, "reproduce": _reproduce, "export-scene": _export, "bench": _bench,
+            "record": _record, "replay": _replay, "sweep": _sweep}
+COMMANDS.update({"export": _export_policy, "deploy-sim": _deploy_sim})
 
 
 def main(argv: list[str] | None = None) -> int:

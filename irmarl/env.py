@@ -17,6 +17,10 @@ backend drives TurtleBot3 Burgers there with wheel velocity commands and reads
 each robot's cell from its real pose after the control period. Both use the
 same rules object (irmarl.rules), so a policy runs on either unchanged.
 The env does no file I/O and knows nothing of training.
+
+``randomization`` (physics backend only; off by default) takes an
+:class:`irmarl.physics.randomize.RandomizationConfig`: each episode then draws
+its robots and floor from a generator seeded by ``reset(seed=...)``.
 """
 
 from __future__ import annotations
@@ -40,9 +44,13 @@ class IRMarlEnv(ParallelEnv):
     metadata = {"name": "irmarl_v0", "render_modes": ["rgb_array"], "render_fps": 4,
                 "is_parallelizable": True}
 
-    def __init__(self, config: WorldConfig, backend: str = "grid", render_mode: str | None = None):
+    def __init__(self, config: WorldConfig, backend: str = "grid", render_mode: str | None = None,
+                 randomization=None):
         if backend not in BACKENDS:
             raise ValueError(f"backend: must be one of {BACKENDS}, got {backend!r}")
+        if randomization is not None and backend != "physics":
+            raise ValueError("randomization: only the physics backend can be randomized")
+        self.randomization = randomization
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode: must be None or 'rgb_array', got {render_mode!r}")
         self.config = config
@@ -58,6 +66,7 @@ class IRMarlEnv(ParallelEnv):
         self.reputations = np.ones(config.num_robots, dtype=np.float32)
         self._rng = np.random.default_rng()
         self._heading_rng = np.random.default_rng()  # separate, so both backends lay out alike
+        self._rand_rng = np.random.default_rng()  # domain randomization draws (physics, if on)
         self.state = None
         self._world = None  # PhysicsWorld: simulated (physics) or drawn (grid)
         self._renderer = None
@@ -77,7 +86,7 @@ class IRMarlEnv(ParallelEnv):
     def _make_world(self):
         from irmarl.physics.world import PhysicsWorld
 
-        return PhysicsWorld(self.config, self.game.item_kinds)
+        return PhysicsWorld(self.config, self.game.item_kinds, self.randomization)
 
     @property
     def world(self):
@@ -114,11 +123,16 @@ class IRMarlEnv(ParallelEnv):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
             self._heading_rng = np.random.default_rng([seed, 1])
+            self._rand_rng = np.random.default_rng([seed, 2])
         self.state = self.game.reset(self._rng, 1)
         self.agents = list(self.possible_agents)
         if self.backend == "physics":
             headings = self._heading_rng.uniform(-np.pi, np.pi, self.config.num_robots)
-            self._world.reset(self.state.robot_cells[0], self.state.item_cells[0], headings)
+            if self.randomization is None:
+                self._world.reset(self.state.robot_cells[0], self.state.item_cells[0], headings)
+            else:
+                self._world.reset(self.state.robot_cells[0], self.state.item_cells[0], headings,
+                                  rng=self._rand_rng)
         infos = {a: {"cell": tuple(int(v) for v in self.state.robot_cells[0, i])}
                  for i, a in enumerate(self.agents)}
         return self._observations(), infos

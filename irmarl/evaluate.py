@@ -3,6 +3,13 @@
 Reputations evolve between evaluation episodes by the run's own norm, the
 same way as in training, so a policy that reads the others' reputations sees
 what it was trained on.
+
+On the physics backend :func:`evaluate` also reports how well the low-level
+controller realised the grid actions: ``tracking_error_*`` (distance [m] of a
+robot from its target cell centre at the end of each control period) and
+``miss_rate`` (fraction of robot actions that did not end in their target
+cell; ``move_miss_rate`` counts moves only). :func:`evaluate_randomized` runs
+the same episodes with and without domain randomization, side by side.
 """
 
 from __future__ import annotations
@@ -40,10 +47,14 @@ class TrainedPolicy:
 
         return cls(load_checkpoint(path))
 
-    def __call__(self, obs: np.ndarray, rng: np.random.Generator, greedy: bool = False) -> np.ndarray:
+    def logits(self, obs: np.ndarray) -> torch.Tensor:
+        """Actor logits (N, NUM_ACTIONS) of observations (N, D), robot i's network on row i."""
         with torch.no_grad():
             x = torch.as_tensor(np.asarray(obs, np.float32))[:, None, :]  # (N, 1, D)
-            logits = self.agents._run(self.agents.actor, x)[:, 0]
+            return self.agents._run(self.agents.actor, x)[:, 0]
+
+    def __call__(self, obs: np.ndarray, rng: np.random.Generator, greedy: bool = False) -> np.ndarray:
+        logits = self.logits(obs)
         if greedy:
             return logits.argmax(-1).numpy()
         probs = torch.softmax(logits.double(), -1).numpy()
@@ -59,10 +70,14 @@ class RandomPolicy:
 
 
 def evaluate(policy, env_config: WorldConfig, args: Args, backend: str = "grid", episodes: int = 10,
-             seed: int = 0, greedy: bool = False) -> dict[str, float]:
-    """Mean per-robot return, items taken, cooperation and reputation over ``episodes``."""
+             seed: int = 0, greedy: bool = False, randomization=None) -> dict[str, float]:
+    """Mean per-robot return, items taken, cooperation and reputation over ``episodes``
+    (physics: also the controller's tracking error and miss rate; ``randomization`` an
+    optional :class:`irmarl.physics.randomize.RandomizationConfig`)."""
     game = irmarl.config.game_name(args.game)
-    env = irmarl.make_env(game, backend=backend, **dataclasses.asdict(env_config))
+    env = irmarl.make_env(game, backend=backend, randomization=randomization, **dataclasses.asdict(env_config))
+    physics = backend == "physics"
+    errors, misses, move_misses, moves = [], 0, 0, 0
     norm = make_norm(args.norm if args.norm != "llm" else "threshold", args.norm_threshold)
     rng = np.random.default_rng(seed)
     n = env_config.num_robots
@@ -76,7 +91,16 @@ def evaluate(policy, env_config: WorldConfig, args: Args, backend: str = "grid",
         while env.agents:
             stacked = np.stack([obs[a] for a in env.possible_agents])
             actions = policy(stacked, rng, greedy)
+            start = env.state.robot_cells[0].copy()
             obs, rew, _, _, infos = env.step({a: int(actions[i]) for i, a in enumerate(env.possible_agents)})
+            if physics:
+                world = env.world
+                errors.append(world.last_tracking_error.copy())
+                missed = (world.last_target_cells != env.state.robot_cells[0]).any(-1)
+                moved = (world.last_target_cells != start).any(-1)
+                misses += int(missed.sum())
+                move_misses += int((missed & moved).sum())
+                moves += int(moved.sum())
             ret += [rew[a] for a in env.possible_agents]
             acts += [infos[a][coop_key] for a in env.possible_agents]
             for key in env.game.event_names:
@@ -91,7 +115,28 @@ def evaluate(policy, env_config: WorldConfig, args: Args, backend: str = "grid",
         reps = np.asarray(norm(data), np.float32)[0]
     env.close()
     returns = np.array(returns)
-    return {"episodes": episodes, "backend": backend, "return": float(returns.mean()),
-            "return_std": float(returns.mean(1).std()), "taken_fraction": float(np.mean(taken)),
-            "coop_per_episode": float(np.mean(coop)), "reputation": float(np.mean(rep_log)),
-            "episode_length": float(np.mean(lengths))}
+    result = {"episodes": episodes, "backend": backend, "return": float(returns.mean()),
+              "return_std": float(returns.mean(1).std()), "taken_fraction": float(np.mean(taken)),
+              "coop_per_episode": float(np.mean(coop)), "reputation": float(np.mean(rep_log)),
+              "episode_length": float(np.mean(lengths))}
+    if physics:
+        err = np.concatenate(errors) if errors else np.zeros(1)
+        actions_taken = err.size
+        result.update({"randomized": randomization is not None,
+                       "tracking_error_mean": float(err.mean()), "tracking_error_p95": float(np.quantile(err, 0.95)),
+                       "tracking_error_max": float(err.max()), "miss_rate": misses / max(actions_taken, 1),
+                       "move_miss_rate": move_misses / max(moves, 1), "robot_actions": actions_taken,
+                       "moves": moves})
+    return result
+
+
+def evaluate_randomized(policy, env_config: WorldConfig, args: Args, episodes: int = 10, seed: int = 0,
+                        greedy: bool = False, randomization=None) -> dict[str, dict[str, float]]:
+    """The same episodes (layouts, reputations, policy samples) on the physics backend with the
+    nominal robot and with domain randomization: ``{"nominal": ..., "randomized": ...}``."""
+    from irmarl.physics.randomize import RandomizationConfig
+
+    randomization = randomization if randomization is not None else RandomizationConfig()
+    return {"nominal": evaluate(policy, env_config, args, "physics", episodes, seed, greedy),
+            "randomized": evaluate(policy, env_config, args, "physics", episodes, seed, greedy, randomization),
+            "randomization": dataclasses.asdict(randomization)}

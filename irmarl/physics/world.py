@@ -6,6 +6,9 @@ vectorized numpy operations plus one ``mj_step(nstep=control_substeps)``.
 Robots move only through their wheel actuators: qpos is written at reset (and
 by the visualisation-only :meth:`PhysicsWorld.set_robot_cells_for_render`),
 never during an episode.
+
+Domain randomization (:mod:`irmarl.physics.randomize`) is off unless a
+:class:`RandomizationConfig` is given; the nominal path is then untouched.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import numpy as np
 from irmarl.config import WorldConfig
 from irmarl.geometry import cell_to_xy, xy_to_cell
 from irmarl.physics import controller
+from irmarl.physics.randomize import EpisodeParams, ModelRandomizer, RandomizationConfig
 from irmarl.physics.scene import build_scene, item_namespace, robot_namespace
 
 
@@ -37,7 +41,8 @@ def _heading_quats(headings: np.ndarray) -> np.ndarray:
 class PhysicsWorld:
     """N TurtleBot3 Burgers and the game's items on an H x W cell arena."""
 
-    def __init__(self, config: WorldConfig, item_kinds: Sequence[str]):
+    def __init__(self, config: WorldConfig, item_kinds: Sequence[str],
+                 randomization: RandomizationConfig | None = None):
         self.config = config
         self.item_kinds = tuple(item_kinds)
         root = build_scene(config, self.item_kinds)
@@ -48,6 +53,30 @@ class PhysicsWorld:
         self.last_wheel_commands = np.zeros((self.num_robots, 2))
         self.control_steps = 0
         """Number of drive() calls since the last reset (the grid step count)."""
+        self.last_target_cells = np.zeros((self.num_robots, 2), dtype=np.int64)
+        """The cells the last drive() was told to reach."""
+        self.last_tracking_error = np.zeros(self.num_robots)
+        """Distance [m] of each robot from its target cell centre at the end of the last drive()."""
+        self._randomizer: ModelRandomizer | None = None
+        self.randomization: RandomizationConfig | None = None
+        self.params: EpisodeParams | None = None
+        """This episode's randomization draw (None when randomization is off)."""
+        self._rand_rng = np.random.default_rng()
+        self.set_randomization(randomization)
+
+    # --- domain randomization ----------------------------------------------------------
+    def set_randomization(self, randomization: RandomizationConfig | None) -> None:
+        """Switch randomization on (from the next reset) or off (nominal model restored now)."""
+        if randomization is not None and not isinstance(randomization, RandomizationConfig):
+            raise TypeError(f"randomization: expected a RandomizationConfig or None, "
+                            f"got {type(randomization).__name__}")
+        self.randomization = randomization
+        if randomization is None:
+            if self._randomizer is not None:
+                self._randomizer.restore(self.data)
+            self.params = None
+        elif self._randomizer is None:
+            self._randomizer = ModelRandomizer(self.model, self.num_robots)
 
     # --- construction ---------------------------------------------------------------
     def _resolve_indices(self) -> None:
@@ -90,12 +119,21 @@ class PhysicsWorld:
         self._visible = np.ones(len(self.item_kinds), dtype=bool)
 
     # --- episode ----------------------------------------------------------------------
-    def reset(self, robot_cells: np.ndarray, item_cells: np.ndarray, headings: np.ndarray | None = None) -> None:
+    def reset(self, robot_cells: np.ndarray, item_cells: np.ndarray, headings: np.ndarray | None = None,
+              rng: np.random.Generator | None = None) -> None:
         """Start an episode: robots at rest on their cell centres (heading 0 = east unless
-        given), items on theirs and visible again."""
+        given), items on theirs and visible again. With randomization on, draws this episode's
+        robots from ``rng`` (kept for the episode's pose noise; default: the world's own)."""
         m, d, cfg = self.model, self.data, self.config
         robot_cells = np.asarray(robot_cells, dtype=np.int64).reshape(self.num_robots, 2)
         item_cells = np.asarray(item_cells, dtype=np.int64).reshape(len(self.item_kinds), 2)
+        if self.randomization is not None:
+            if rng is not None:
+                self._rand_rng = rng
+            self.params = self._randomizer.sample(self.randomization, self._rand_rng)
+            self._randomizer.apply(self.params, d)
+            depth = int(self.params.latency.max()) // cfg.control_substeps + 2
+            self._command_history = np.zeros((depth, self.num_robots, 2))  # [0] = newest
         mujoco.mj_resetData(m, d)
         self._place_robots(robot_cells, headings)
         if len(self.item_kinds):
@@ -121,6 +159,8 @@ class PhysicsWorld:
         the robots really ended in (nearest cell centre of their poses)."""
         m, d, cfg = self.model, self.data, self.config
         targets_xy = cell_to_xy(np.asarray(target_cells), cfg.height, cfg.width).astype(np.float64)
+        if self.params is not None:  # randomization on (from the reset that drew this episode)
+            return self._drive_randomized(target_cells, targets_xy)
         qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
         xy_idx, quat_idx, left_ids, right_ids = self._xy_idx, self._quat_idx, self._left_ids, self._right_ids
         nstep = cfg.control_substeps
@@ -139,7 +179,68 @@ class PhysicsWorld:
             if d.warning.number.sum() != warnings_before or not math.isfinite(qpos.sum() + qvel.sum()):
                 raise PhysicsError(self._diagnose(tick))
         self.last_wheel_commands[:, 0], self.last_wheel_commands[:, 1] = left, right
+        return self._finish_drive(target_cells, targets_xy)
+
+    def _finish_drive(self, target_cells: np.ndarray, targets_xy: np.ndarray) -> np.ndarray:
+        self.last_target_cells = np.asarray(target_cells, dtype=np.int64).reshape(self.num_robots, 2).copy()
+        self.last_tracking_error = np.hypot(*(self.data.qpos[self._xy_idx] - targets_xy).T)
         return self.cells()
+
+    def _drive_randomized(self, target_cells: np.ndarray, targets_xy: np.ndarray) -> np.ndarray:
+        """drive() with this episode's draw: noisy sensed poses, latency, the randomized model."""
+        self._warnings_at_drive = self.data.warning.number.copy()
+        self.control_steps += 1
+        for tick in range(self.config.control_ticks):
+            v, w = controller.pursuit(self.sensed_poses(), targets_xy)
+            left, right = controller.wheel_speeds(v, w)
+            self._tick(left, right, tick)
+        self.last_wheel_commands[:, 0], self.last_wheel_commands[:, 1] = left, right
+        return self._finish_drive(target_cells, targets_xy)
+
+    def step_tick(self, left: np.ndarray, right: np.ndarray) -> None:
+        """One controller tick (``control_substeps`` physics steps) with wheel commands (N,) each,
+        through this episode's latency when randomization is on. For callers that run their own
+        controller (the deployment loop's simulated robot); raises :class:`PhysicsError` on divergence."""
+        self._warnings_at_drive = self.data.warning.number.copy()
+        if self.params is None:
+            d = self.data
+            d.ctrl[self._left_ids], d.ctrl[self._right_ids] = left, right
+            mujoco.mj_step(self.model, d, nstep=self.config.control_substeps)
+            self._check(0)
+        else:
+            self._tick(np.asarray(left, np.float64), np.asarray(right, np.float64), 0)
+        self.last_wheel_commands[:, 0], self.last_wheel_commands[:, 1] = left, right
+
+    def _tick(self, left: np.ndarray, right: np.ndarray, tick: int) -> None:
+        """Step one tick, robot i applying the command of ``latency_i`` substeps ago."""
+        m, d, n = self.model, self.data, self.config.control_substeps
+        history = self._command_history
+        history[1:] = history[:-1]
+        history[0, :, 0], history[0, :, 1] = left, right
+        lag_ticks, lag_sub = np.divmod(self.params.latency, n)
+        robots = np.arange(self.num_robots)
+        bounds = np.unique(np.concatenate([[0, n], lag_sub]))
+        for start, stop in zip(bounds[:-1], bounds[1:]):
+            commands = history[lag_ticks + (start < lag_sub), robots]  # still the older command?
+            d.ctrl[self._left_ids], d.ctrl[self._right_ids] = commands[:, 0], commands[:, 1]
+            mujoco.mj_step(m, d, nstep=int(stop - start))
+        self._check(tick)
+
+    def _check(self, tick: int) -> None:
+        d = self.data
+        if d.warning.number.sum() != self._warnings_at_drive.sum() or \
+                not math.isfinite(d.qpos.sum() + d.qvel.sum()):
+            raise PhysicsError(self._diagnose(tick))
+
+    def sensed_poses(self) -> np.ndarray:
+        """The poses (N, 3) a pose sensor reports: :meth:`poses` plus this episode's Gaussian
+        noise when randomization is on (a fresh draw per call)."""
+        poses = self.poses()
+        if self.params is not None and (self.params.pose_noise_xy > 0 or self.params.pose_noise_yaw > 0):
+            noise = self._rand_rng.normal(size=(self.num_robots, 3))
+            poses[:, :2] += self.params.pose_noise_xy * noise[:, :2]
+            poses[:, 2] = controller.wrap_angle(poses[:, 2] + self.params.pose_noise_yaw * noise[:, 2])
+        return poses
 
     def _diagnose(self, tick: int) -> str:
         """Name the control step, tick and (when it can be told) the robot that diverged."""

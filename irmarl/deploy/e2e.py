@@ -1,0 +1,116 @@
+"""End-to-end check: the same policy directly in the env and through the deployment loop.
+
+:func:`deploy_sim` starts the simulated robots (:class:`SimRobotServer`, a thread,
+or a separate process with ``process=True``) on 127.0.0.1, drives them with a
+:class:`GridRuntime` over :class:`UdpTransport`, runs the same policy with the
+same seed directly in ``IRMarlEnv(config, "physics")`` and compares the two:
+items taken, cells after every grid step, returns and final poses.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from irmarl.config import WorldConfig
+from irmarl.deploy.runtime import DeploymentLoop, EpisodeLog, GridRuntime
+from irmarl.deploy.sim_robot import SimRobotServer
+from irmarl.deploy.transport import UdpTransport
+from irmarl.rules import make_game
+
+
+def run_env_episode(policy, config: WorldConfig, seed: int, greedy: bool = True, policy_seed: int = 0,
+                    randomization=None) -> tuple[EpisodeLog, np.ndarray]:
+    """The policy directly in the physics env; returns its log and the final true poses."""
+    from irmarl.env import IRMarlEnv
+
+    env = IRMarlEnv(config, backend="physics", randomization=randomization)
+    obs, _ = env.reset(seed=seed)
+    rng = np.random.default_rng(policy_seed)
+    log = EpisodeLog(item_alive=env.state.item_alive[0].copy())
+    while env.agents:
+        actions = np.asarray(policy(np.stack([obs[a] for a in env.possible_agents]), rng, greedy))
+        obs, rew, term, trunc, infos = env.step({a: int(actions[i]) for i, a in enumerate(env.possible_agents)})
+        log.actions.append(actions.astype(np.int64))
+        log.cells.append(env.state.robot_cells[0].copy())
+        log.rewards.append(np.array([rew[a] for a in env.possible_agents]))
+        log.terminated, log.truncated = any(term.values()), any(trunc.values())
+    log.item_alive = env.state.item_alive[0].copy()
+    log.ticks = len(log.cells) * config.control_ticks
+    return log, env.world.poses()
+
+
+def _spawn_process(config: WorldConfig, seed: int, randomization, timeout: float):
+    overrides: list[str] = []
+    if randomization is not None:
+        for key, value in dataclasses.asdict(randomization).items():
+            overrides += ["--rand", f"{key}={value!r}"]
+    cmd = [sys.executable, "-m", "irmarl.deploy.sim_robot", "--game", make_game(config).name,
+           "--config", json.dumps(dataclasses.asdict(config)), "--seed", str(seed),
+           "--idle_timeout", str(timeout), *overrides]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
+    hello = json.loads(proc.stdout.readline())
+    return proc, hello
+
+
+def deploy_sim(policy, config: WorldConfig, seed: int = 0, greedy: bool = True, policy_seed: int = 0,
+               randomization=None, process: bool = False, timeout: float = 5.0,
+               compare: bool = True, transport_wrapper=None) -> dict:
+    """Deploy ``policy`` on simulated robots over UDP; with ``compare`` also run it in the env.
+
+    Returns a JSON-able report: both episodes' summaries, whether items taken and cells match,
+    the largest final-pose difference [m] and the wall time / real-time factor of the deployment.
+    ``transport_wrapper(transport) -> Transport`` can interpose on the link (e.g. to drop datagrams)."""
+    if process:
+        proc, hello = _spawn_process(config, seed, randomization, timeout)
+        address, items = (hello["host"], hello["port"]), np.array(hello["items"], dtype=np.int64)
+        server = None
+    else:
+        server = SimRobotServer(config, seed, randomization, idle_timeout=timeout).start()
+        address, items, proc = server.address, server.item_cells, None
+    started = time.monotonic()
+    try:
+        runtime = GridRuntime(policy, config, items, greedy=greedy, seed=policy_seed)
+        with UdpTransport(address, config.num_robots) as udp:
+            transport = udp if transport_wrapper is None else transport_wrapper(udp)
+            loop = DeploymentLoop(runtime, transport, timeout=timeout)
+            deployed = loop.run()
+            final_poses = loop.poses.copy()
+            traffic = {"sent": udp.sent, "received": udp.received, "rejected": udp.rejected,
+                       "stale": loop.stale, "resent": loop.resent}
+    finally:
+        if server is not None:
+            server.join(timeout + 1.0)
+            server.shutdown()
+        if proc is not None:
+            try:
+                proc.wait(timeout + 2.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+    wall = time.monotonic() - started
+    sim_seconds = deployed.ticks * config.physics_timestep * config.control_substeps
+    report = {"deployed": deployed.summary(), "wall_seconds": wall, "sim_seconds": sim_seconds,
+              "realtime_factor": sim_seconds / max(wall, 1e-9), "traffic": traffic,
+              "transport": "udp 127.0.0.1", "robot": "process" if process else "thread"}
+    if compare:
+        direct, direct_poses = run_env_episode(policy, config, seed, greedy, policy_seed, randomization)
+        same_length = len(direct.cells) == len(deployed.cells)
+        report.update({
+            "direct": direct.summary(),
+            "items_match": bool(np.array_equal(direct.item_alive, deployed.item_alive)),
+            "cells_match": bool(same_length and np.array_equal(np.array(direct.cells), np.array(deployed.cells))),
+            "actions_match": bool(same_length and np.array_equal(np.array(direct.actions),
+                                                                 np.array(deployed.actions))),
+            "returns_match": bool(same_length and np.allclose(direct.returns, deployed.returns)),
+            "final_pose_diff_m": float(np.abs(direct_poses[:, :2] - final_poses[:, :2]).max()),
+        })
+        if server is not None:  # the simulator's true poses (the reported ones may carry sensing noise)
+            true_poses = server.true_poses[deployed.ticks]  # when the episode ended (the robots brake after)
+            report["final_true_pose_diff_m"] = float(np.abs(direct_poses[:, :2] - true_poses[:, :2]).max())
+    return report
