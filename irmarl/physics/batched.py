@@ -14,33 +14,24 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from irmarl.config import WorldConfig
-from irmarl.grid import BatchStep
-from irmarl.obs import ObservationBuilder
+from irmarl.grid import BatchedGridEnv, BatchStep
 from irmarl.physics.world import PhysicsWorld
-from irmarl.rules import check_actions, make_game, move_robots
+from irmarl.rules import check_actions, move_robots
 
 
-class BatchedPhysicsEnv:
+class BatchedPhysicsEnv(BatchedGridEnv):
     """``num_envs`` MuJoCo worlds with auto-reset, driven by ``workers`` threads."""
 
     def __init__(self, config: WorldConfig, num_envs: int, seed: int = 0, workers: int = 2):
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
-            raise ValueError(f"num_envs: must be an integer >= 1, got {num_envs!r}")
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
             raise ValueError(f"workers: must be an integer >= 1, got {workers!r}")
-        self.config = config
-        self.game = make_game(config)
-        self.num_envs, self.num_robots, self.workers = num_envs, config.num_robots, workers
-        self.observe_fn = ObservationBuilder(config, self.game.item_kinds)
-        self.obs_dim = self.observe_fn.size
-        self.rng = np.random.default_rng(seed)
+        super().__init__(config, num_envs, seed)
+        self.workers = workers
         self.heading_rng = np.random.default_rng([seed, 1])
-        self.reputations = np.ones((num_envs, config.num_robots), dtype=np.float32)
         self.worlds = [PhysicsWorld(config, self.game.item_kinds) for _ in range(num_envs)]
         self._pool = ThreadPoolExecutor(workers) if workers > 1 else None
         # Each worker drives a fixed, contiguous slice of worlds for a whole control period.
         self._slices = [s for s in np.array_split(np.arange(num_envs), workers) if len(s)]
-        self.state = self.game.reset(self.rng, num_envs)
         self._reset_worlds(np.arange(num_envs))
 
     def _reset_worlds(self, idx: np.ndarray) -> None:
@@ -49,16 +40,9 @@ class BatchedPhysicsEnv:
             self.worlds[i].reset(self.state.robot_cells[i], self.state.item_cells[i], headings)
 
     def reset(self) -> np.ndarray:
-        self.state = self.game.reset(self.rng, self.num_envs)
+        obs = super().reset()
         self._reset_worlds(np.arange(self.num_envs))
-        return self.observe()
-
-    def observe(self) -> np.ndarray:
-        s = self.state
-        return self.observe_fn(s.robot_cells, s.item_cells, s.item_alive, s.steps, self.reputations)
-
-    def set_reputations(self, reputations: np.ndarray) -> None:
-        self.reputations[...] = reputations
+        return obs
 
     def _drive(self, idx: np.ndarray, targets: np.ndarray, out: np.ndarray) -> None:
         for i in idx:
