@@ -28,10 +28,12 @@ from torch.distributions import Categorical
 from irmarl.config import WorldConfig
 from irmarl.constants import NUM_ACTIONS
 from irmarl.grid import BatchedGridEnv
+from irmarl.llm.config import LLMConfig
 from irmarl.reputation import (INITIAL, NORMS, TRANSFORMS, Interactions, Norm, initial_reputations,
                                make_norm, rescale_rewards)
 
 COOP_EVENT = {"snowdrift": "cleared", "staghunt": "stags"}
+LLM_METRICS = ("calls", "cache_hits", "retries", "fallbacks", "fallback_rate", "latency_mean_s", "latency_p95_s")
 
 
 @dataclass
@@ -100,6 +102,12 @@ class Args:
     """Stream training to rerun: off, save (an .rrd in the run directory), spawn (a viewer) or connect."""
     rerun_eval_every: int = 50
     """With rerun on: record one evaluation episode every this many iterations."""
+    llm: LLMConfig = field(default_factory=LLMConfig)
+    """The LLM evaluator's settings (norm = "llm"), the [llm] table of a config; see irmarl.llm.config."""
+
+    def __post_init__(self) -> None:
+        if isinstance(self.llm, dict):  # loaded back from a checkpoint or a TOML table
+            self.llm = LLMConfig(**self.llm)
 
     def validate(self) -> None:
         from irmarl.config import ConfigError
@@ -429,6 +437,10 @@ class Trainer:
         metrics["reputation_in_force"] = reps_sum / t_len
         metrics.update(stats)
         metrics["lr"] = self.optimizer.param_groups[0]["lr"]
+        if hasattr(self.norm, "stats"):  # the LLM norm: cost and reliability of the evaluator
+            llm = self.norm.stats()
+            for key in LLM_METRICS:
+                metrics[f"llm_{key}"] = float(llm.get(key, 0.0))
         metrics["sps"] = self.batch_size / (time.perf_counter() - start)
         return metrics
 

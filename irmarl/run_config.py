@@ -26,6 +26,7 @@ import tomli_w
 
 from irmarl.config import ConfigError, WorldConfig, game_name, make_config
 from irmarl.ippo import Args
+from irmarl.llm.config import LLMConfig
 
 
 def _coerce(key: str, value: Any, kind: type) -> Any:
@@ -87,16 +88,29 @@ def build_run_config(data: dict[str, Any], overrides: dict[str, str] | None = No
     """Validated (Args, game config) from a parsed TOML dict and string overrides."""
     data = dict(data)
     env_table = dict(data.pop("env", {}) or {})
+    llm_table = dict(data.pop("llm", {}) or {})
     for key, value in (overrides or {}).items():
         if key.startswith("env."):
             env_table[key[4:]] = value
+        elif key.startswith("llm."):
+            llm_table[key[4:]] = value
         else:
             data[key] = value
     arg_types = _fields(Args)
+    arg_types.pop("llm")
     for key in data:
         if key not in arg_types:
-            raise ConfigError(key, f"unknown training key; known: {sorted(arg_types)} and [env] fields")
-    args = Args(**{k: _coerce(k, v, arg_types[k]) for k, v in data.items()})
+            raise ConfigError(key, f"unknown training key; known: {sorted(arg_types)}, [env] and [llm] fields")
+    llm_types = _fields(LLMConfig)
+    for key in llm_table:
+        if key not in llm_types:
+            raise ConfigError(f"llm.{key}", f"unknown field of LLMConfig; known: {sorted(llm_types)}")
+    try:
+        llm = LLMConfig(**{k: _coerce(f"llm.{k}", v, llm_types[k]) for k, v in llm_table.items()})
+    except ConfigError as err:
+        field = err.field if err.field.startswith("llm.") else f"llm.{err.field}"
+        raise ConfigError(field, str(err).split(": ", 1)[1]) from None
+    args = Args(**{k: _coerce(k, v, arg_types[k]) for k, v in data.items()}, llm=llm)
     args.game = game_name(args.game)
     args.validate()
     env_cls = type(make_config(args.game))
@@ -124,4 +138,5 @@ def load_run_config(path: str | Path, overrides: list[str] | None = None) -> tup
 
 def dump_run_config(args: Args, env: WorldConfig) -> str:
     """The resolved config as TOML (loads back to the same dataclasses)."""
-    return tomli_w.dumps({**dataclasses.asdict(args), "env": dataclasses.asdict(env)})
+    fields = dataclasses.asdict(args)
+    return tomli_w.dumps({**fields, "llm": fields.pop("llm"), "env": dataclasses.asdict(env)})

@@ -59,12 +59,14 @@ def _truncate_metrics(path: Path, last_iteration: int) -> None:
     tmp.replace(path)
 
 
-def _make_norm(args: Args) -> Norm | None:
+def _make_norm(args: Args, out: Path) -> Norm | None:
+    """The LLM norm when asked for (its response cache lives in the run directory by default)."""
     if args.norm != "llm":
         return None
-    from irmarl.llm import make_llm_norm  # optional extra
+    from irmarl.llm import make_llm_norm
 
-    return make_llm_norm(args.llm, fallback_threshold=args.norm_threshold)
+    cfg = args.llm if args.llm.cache_dir else dataclasses.replace(args.llm, cache_dir=str(out / "llm_cache"))
+    return make_llm_norm(cfg, fallback_threshold=args.norm_threshold)
 
 
 def train(args: Args, env_config: WorldConfig, resume: bool = False, norm: Norm | None = None) -> Path:
@@ -75,7 +77,7 @@ def train(args: Args, env_config: WorldConfig, resume: bool = False, norm: Norm 
         raise ConfigError("name", f"{out} already holds a run; pass --resume to continue it "
                           "or choose another --name / --seed (nothing was overwritten)")
     out.mkdir(parents=True, exist_ok=True)
-    trainer = Trainer(args, env_config, norm if norm is not None else _make_norm(args))
+    trainer = Trainer(args, env_config, norm if norm is not None else _make_norm(args, out))
     if resume and ckpt.exists():
         state = load_checkpoint(ckpt)
         saved = {k: v for k, v in state["args"].items() if k not in ("quiet", "total_steps")}
@@ -118,6 +120,8 @@ def train(args: Args, env_config: WorldConfig, resume: bool = False, norm: Norm 
     bar.close()
     if viz is not None:
         viz.close()
+    if norm is None and hasattr(trainer.norm, "close"):  # the LLM norm's server, if this run started it
+        trainer.norm.close()
     plot_curves(out, env_config)
     return out
 
