@@ -78,6 +78,16 @@ def plot_comparison(groups: dict[str, list[Path]], env_config: WorldConfig, path
     return path
 
 
+def describe(args, env: WorldConfig) -> str:
+    """Plot title: the game and the numbers that define the experiment."""
+    if args.game == "snowdrift":
+        items = f"{env.num_piles} piles, b = {env.benefit:g}, c = {env.cost:g}"
+    else:
+        items = f"{env.num_hares} hares, {env.num_stags} stags"
+    return (f"{args.game}: {env.num_robots} robots, {items}, {env.height}x{env.width}, s = {args.selfishness:g}, "
+            f"{args.norm} norm")
+
+
 def compare(name: str, configs: dict[str, str], out: Path, seeds: int, workers: int,
             overrides: list[str]) -> dict:
     """Train each labelled config for ``seeds`` seeds, plot, and summarise the final returns."""
@@ -94,8 +104,7 @@ def compare(name: str, configs: dict[str, str], out: Path, seeds: int, workers: 
     args, env = load_run_config(next(iter(configs.values())), overrides)
     rnd = random_policy_metrics(env, episodes=1024)
     best = theoretical_max_return(env)
-    plot_comparison(groups, env, out / f"{name}.png", f"{name}: {env.num_robots} robots, "
-                    f"s = {args.selfishness}", random_return=rnd["return"])
+    plot_comparison(groups, env, out / f"{name}.png", describe(args, env), random_return=rnd["return"])
     summary = {"random_return": rnd["return"], "theoretical_max": best,
                "wall_time_s": time.perf_counter() - start}
     for label, runs_of in groups.items():
