@@ -34,7 +34,7 @@ import mujoco
 import numpy as np
 
 import irmarl
-from irmarl.config import make_config
+from irmarl.config import SnowdriftConfig, make_config
 from irmarl.constants import NUM_ACTIONS
 from irmarl.grid import BatchedGridEnv
 
@@ -306,6 +306,40 @@ def scaling_table(grid: Sequence[GridResults], physics: Sequence[PhysicsResults]
                            "speed-up", "physics ms / grid step", "physics env / bare"], rows)
 
 
+def bench_physics_workers(num_envs: int = 4, n_steps: int = 5, repeats: int = 3) -> dict[int, float]:
+    """Grid steps/s of BatchedPhysicsEnv with 1 and 2 worker threads, interleaved rounds (median)."""
+    from irmarl.physics.batched import BatchedPhysicsEnv
+
+    envs = {w: BatchedPhysicsEnv(SnowdriftConfig(), num_envs, seed=0, workers=w) for w in (1, 2)}
+    rng = np.random.default_rng(0)
+    times: dict[int, list[float]] = {1: [], 2: []}
+    for _ in range(repeats):
+        for workers, env in envs.items():
+            actions = rng.integers(0, 5, (n_steps, num_envs, 4))
+            start = time.perf_counter()
+            for a in actions:
+                env.step(a)
+            times[workers].append(time.perf_counter() - start)
+    for env in envs.values():
+        env.close()
+    return {w: n_steps * num_envs / float(np.median(t)) for w, t in times.items()}
+
+
+def bench_trainer(iterations: int = 3) -> float:
+    """End-to-end IR-PPO environment steps/s (rollout + update) with the Figure 2 config."""
+    from irmarl.ippo import Trainer
+    from irmarl.resources import train_config
+    from irmarl.run_config import load_run_config
+
+    args, env = load_run_config(train_config("ssg_irppo"), ["--quiet", "true"])
+    trainer = Trainer(args, env)
+    trainer.iterate()  # warm-up
+    start = time.perf_counter()
+    for _ in range(iterations):
+        trainer.iterate()
+    return iterations * trainer.batch_size / (time.perf_counter() - start)
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="short runs (< 1 minute)")
@@ -329,6 +363,14 @@ def main(argv: Sequence[str] | None = None) -> None:
 
     print("### Scaling with the number of robots (SSG, 5 piles)\n")
     print(scaling_table([grid[n] for n in ROBOT_COUNTS], physics) + "\n")
+
+    workers = bench_physics_workers(n_steps=2 if args.quick else 5, repeats=2 if args.quick else 3)
+    print("### Physics worlds in parallel (BatchedPhysicsEnv, 4 worlds of SSG, N = 4)\n")
+    print(markdown_table(["worker threads", "grid steps/s", "speed-up"],
+                         [[str(w), f"{r:.1f}", f"{r / workers[1]:.2f}x"] for w, r in workers.items()]) + "\n")
+    rate = bench_trainer(1 if args.quick else 3)
+    print(f"### Trainer end to end (train/ssg_irppo.toml: 64 worlds x 50 steps, 4 robots)\n\n"
+          f"{rate:,.0f} environment steps/s ({4 * rate:,.0f} agent-steps/s), one torch thread.\n")
     print(f"_{'quick' if args.quick else 'full'} run, {time.perf_counter() - started:.0f} s; grid rates are "
           f"medians of {grid_kw['repeats']} interleaved rounds of ~{grid_kw['target_seconds']} s, physics "
           f"times medians of {physics_kw['repeats']} back-to-back env/bare rounds of "

@@ -43,3 +43,11 @@ def test_physics_bench_replays_the_env_exactly() -> None:
     grid = bench.bench_grid(num_robots=2, batch_sizes=(bench.SCALING_BATCH,), target_seconds=0.005, repeats=1)
     assert "| 2 |" in bench.scaling_table([grid], [result])
     assert "yes" in bench.physics_table([result])
+
+
+def test_worker_and_trainer_benchmarks_return_rates():
+    from irmarl.bench import bench_physics_workers, bench_trainer
+
+    rates = bench_physics_workers(num_envs=2, n_steps=1, repeats=1)
+    assert set(rates) == {1, 2} and min(rates.values()) > 0
+    assert bench_trainer(iterations=1) > 0
