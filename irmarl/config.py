@@ -191,6 +191,9 @@ class StagHuntConfig(WorldConfig):
         _check_int("stag_min_hunters", self.stag_min_hunters, 1, 1024)
         _check_int("stag_reach", self.stag_reach, 0, 2)
         super().validate()
+        if self.stag_reach == 0 and self.stag_min_hunters > 1 and self.num_stags > 0:
+            raise ConfigError("stag_reach", "must be >= 1 when stag_min_hunters > 1: robots never share "
+                              "a cell, so no stag could ever be caught")
         if self.stag_min_hunters > self.num_robots and self.num_stags > 0:
             raise ConfigError("stag_min_hunters", f"must be <= num_robots = {self.num_robots}, "
                               f"got {self.stag_min_hunters}")

@@ -26,6 +26,7 @@ from irmarl.config import ConfigError, SnowdriftConfig, StagHuntConfig, make_con
     ("ssh", {"stag_min_hunters": 5}, "stag_min_hunters"),
     ("ssh", {"stag_reward": -2.0}, "stag_reward"),
     ("ssh", {"stag_reach": 3}, "stag_reach"),
+    ("ssh", {"stag_reach": 0}, "stag_reach"),  # with 2 hunters needed and one robot per cell: uncatchable
     ("ssh", {"num_piles": 3}, "num_piles"),
 ])
 def test_invalid_field_is_named(game, fields, name):

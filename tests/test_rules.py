@@ -117,9 +117,10 @@ def test_stag_split_three_ways_and_reach_zero():
     s = state([[0, 0], [0, 1], [0, 2]], [[1, 1]])
     out = game.resolve(s, np.array([[[1, 0], [1, 1], [1, 2]]]))
     assert out.rewards[0].tolist() == [3.0, 3.0, 3.0]
-    on_only = StagHuntGame(StagHuntConfig(num_robots=2, num_hares=0, num_stags=1, stag_reach=0))
+    solo = StagHuntGame(StagHuntConfig(num_robots=2, num_hares=0, num_stags=1, stag_reach=0, stag_min_hunters=1))
     s = state([[0, 0], [0, 2]], [[0, 1]])
-    assert on_only.resolve(s, np.array([[[0, 0], [0, 2]]])).rewards.sum() == 0.0
+    assert solo.resolve(s, np.array([[[0, 0], [0, 2]]])).rewards.sum() == 0.0  # reach 0: beside is not on
+    assert solo.resolve(s, np.array([[[0, 1], [0, 2]]])).rewards.tolist() == [[10.0, 0.0]]
 
 
 def test_hare_pays_its_catcher_only():
