@@ -46,9 +46,10 @@ def staghunt_configs(draw, **kw):
     free = fields["height"] * fields["width"] - fields["num_robots"]
     hares = draw(st.integers(0, free))
     stags = draw(st.integers(0 if hares else 1, free - hares))
-    return StagHuntConfig(**fields, num_hares=hares, num_stags=stags,
-                          stag_min_hunters=draw(st.integers(1, fields["num_robots"])),
-                          stag_reach=draw(st.integers(0, 2)))
+    hunters = draw(st.integers(1, fields["num_robots"]))
+    # reach 0 needs a lone hunter: robots never share a cell (the config refuses the other case)
+    reach = draw(st.integers(0 if hunters == 1 else 1, 2))
+    return StagHuntConfig(**fields, num_hares=hares, num_stags=stags, stag_min_hunters=hunters, stag_reach=reach)
 
 
 def _step_through(env, actions: np.ndarray) -> None:
