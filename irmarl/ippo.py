@@ -276,7 +276,7 @@ def summarize(records: list[dict], num_items: int, coop_event: str) -> dict[str,
            "min_max_return": float(per_robot.min() / per_robot.max()) if per_robot.max() > 0 else 0.0,
            "episode_length": float(np.concatenate([r["length"] for r in records]).mean())}
     if coop_event == "stags":
-        out["stags_per_episode"] = float(events["stags"].sum(1).mean() / 2.0)
+        out["stag_hunters_per_episode"] = float(events["stags"].sum(1).mean())  # robots x stags caught
         out["hares_per_episode"] = float(events["hares"].sum(1).mean())
     for i, v in enumerate(events[coop_event].mean(0)):
         out[f"coop_robot_{i}"] = float(v)

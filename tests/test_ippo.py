@@ -74,7 +74,7 @@ def test_same_seed_same_metrics():
 def test_staghunt_trains():
     t = Trainer(Args(game="staghunt", **TINY), StagHuntConfig(max_steps=25))
     m = t.iterate()
-    assert "stags_per_episode" in m and not math.isnan(m["return"])
+    assert "stag_hunters_per_episode" in m and not math.isnan(m["return"])
 
 
 def test_gini():

@@ -223,7 +223,7 @@ def default_blueprint(frames: bool = False, training: bool = False, arena_half: 
                                contents=["/training/reputation_in_force", "/training/reputation"]),
             rrb.TimeSeriesView(origin="/training", name="training: cooperation",
                                contents=["/training/coop_per_episode", "/training/taken_fraction",
-                                         "/training/stags_per_episode", "/training/hares_per_episode"]),
+                                         "/training/stag_hunters_per_episode", "/training/hares_per_episode"]),
             rrb.TimeSeriesView(origin="/training", name="training: all")))
     if frames:
         right.append(rrb.Spatial2DView(origin="/camera", name="camera"))
