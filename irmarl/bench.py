@@ -307,7 +307,7 @@ def scaling_table(grid: Sequence[GridResults], physics: Sequence[PhysicsResults]
 
 
 def bench_physics_workers(num_envs: int = 4, n_steps: int = 5, repeats: int = 3) -> dict[int, float]:
-    """Grid steps/s of BatchedPhysicsEnv with 1 and 2 worker threads, interleaved rounds (median)."""
+    """Grid steps/s of BatchedPhysicsEnv with 1 and 2 worker processes, interleaved rounds (median)."""
     from irmarl.physics.batched import BatchedPhysicsEnv
 
     envs = {w: BatchedPhysicsEnv(SnowdriftConfig(), num_envs, seed=0, workers=w) for w in (1, 2)}
@@ -366,7 +366,7 @@ def main(argv: Sequence[str] | None = None) -> None:
 
     workers = bench_physics_workers(n_steps=2 if args.quick else 5, repeats=2 if args.quick else 3)
     print("### Physics worlds in parallel (BatchedPhysicsEnv, 4 worlds of SSG, N = 4)\n")
-    print(markdown_table(["worker threads", "grid steps/s", "speed-up"],
+    print(markdown_table(["worker processes", "grid steps/s", "speed-up"],
                          [[str(w), f"{r:.1f}", f"{r / workers[1]:.2f}x"] for w, r in workers.items()]) + "\n")
     rate = bench_trainer(1 if args.quick else 3)
     print(f"### Trainer end to end (train/ssg_irppo.toml: 64 worlds x 50 steps, 4 robots)\n\n"

@@ -72,7 +72,7 @@ def bench(ns: tuple[int, ...] = (4, 8, 16, 32, 64), physics_up_to: int = 16) -> 
 
 def print_bench(rows: list[dict]) -> None:
     print("| N | grid | piles | obs dim | grid agent-steps/s (B=64) | trainer env-steps/s | "
-          "trainer agent-steps/s | physics ms / grid step (2 worlds, 2 threads) |")
+          "trainer agent-steps/s | physics ms / grid step (2 worlds, 2 processes) |")
     print("|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         phys = f"{r['physics_ms_per_grid_step']:.1f}" if "physics_ms_per_grid_step" in r else "-"

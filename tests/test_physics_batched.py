@@ -1,4 +1,4 @@
-"""Physics worlds stepped over threads: same results as one thread, and as the grid."""
+"""Physics worlds stepped in worker processes: same results as in-process, and as the grid."""
 
 import numpy as np
 
@@ -27,5 +27,8 @@ def test_threads_match_sequential_and_grid():
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
     assert np.array_equal(a[0], g[0]) and np.allclose(a[1], g[1])
     assert np.array_equal(one.observe(), grid.observe())
-    for i, world in enumerate(two.worlds):  # the worlds really hold the robots where the rules say
-        assert np.array_equal(world.cells(), two.state.robot_cells[i])
+    assert np.array_equal(one.world_cells(), one.state.robot_cells)  # the worlds hold the robots
+    two = BatchedPhysicsEnv(cfg, 3, seed=4, workers=2)  # where the rules say, in every process
+    run(two, actions)
+    assert np.array_equal(two.world_cells(), two.state.robot_cells)
+    two.close()
