@@ -103,12 +103,22 @@ def test_series_match_what_was_computed(physics_recording):
         np.testing.assert_allclose(values(rows, f"/rewards/raw/{a}", "Scalars:scalars"), raw[:, i])
         np.testing.assert_allclose(values(rows, f"/rewards/rescaled/{a}", "Scalars:scalars"), scaled[:, i])
         np.testing.assert_array_equal(values(rows, f"/action/{a}", "Scalars:scalars"), actions[:, i])
-        for series in ("cmd_left", "measured_right"):
-            assert np.isfinite(values(rows, f"/wheels/{a}/{series}", "Scalars:scalars")).all()
         if f"/tracking_error/{a}:Scalars:scalars" in df:  # PhysicsWorld.last_tracking_error, when present
             assert (values(rows, f"/tracking_error/{a}", "Scalars:scalars") < 0.15).all()
         trail = df[f"/world/trails/{a}:LineStrips3D:strips"].iloc[len(traces[0].poses) - 1][0]
         assert len(trail) == len(traces[0].poses)  # the whole first episode's path
+
+
+def test_wheel_speeds_are_recorded_every_controller_tick(physics_recording):
+    folder, traces, _, _ = physics_recording
+    ticks = read(folder, index="sim_time")
+    actions = sum(len(t.poses) - 1 for t in traces)
+    for i in range(CONFIG.num_robots):
+        cmd = ticks[f"/wheels/robot_{i}/cmd_left:Scalars:scalars"].dropna()
+        measured = ticks[f"/wheels/robot_{i}/measured_left:Scalars:scalars"].dropna()
+        assert len(cmd) == len(measured) == actions * CONFIG.control_ticks  # 48 per grid step
+        speeds = np.abs(np.stack([np.asarray(v)[0] for v in measured]))
+        assert speeds.max() > 2.0  # seen while driving, not only at rest at the end of a period
 
 
 def test_a_cleared_pile_is_cleared_at_its_step(physics_recording):

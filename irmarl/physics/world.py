@@ -57,6 +57,10 @@ class PhysicsWorld:
         """The cells the last drive() was told to reach."""
         self.last_tracking_error = np.zeros(self.num_robots)
         """Distance [m] of each robot from its target cell centre at the end of the last drive()."""
+        self.trace = False
+        """Keep every controller tick of the last drive() in ``last_trace`` (for recordings)."""
+        self.last_trace: dict[str, np.ndarray] | None = None
+        """With ``trace``: ``time`` (T,), ``wheel_cmd`` and ``wheel_speed`` (T, N, 2) of the last drive()."""
         self._randomizer: ModelRandomizer | None = None
         self.randomization: RandomizationConfig | None = None
         self.params: EpisodeParams | None = None
@@ -168,6 +172,7 @@ class PhysicsWorld:
         warnings_before = self._warnings_at_drive.sum()
         self.control_steps += 1
         poses = np.empty((self.num_robots, 3))
+        trace = self._start_trace()
         for tick in range(cfg.control_ticks):
             poses[:, :2] = qpos[xy_idx]
             poses[:, 2] = controller.yaw_from_quat(qpos[quat_idx])
@@ -178,8 +183,24 @@ class PhysicsWorld:
             mujoco.mj_step(m, d, nstep=nstep)
             if d.warning.number.sum() != warnings_before or not math.isfinite(qpos.sum() + qvel.sum()):
                 raise PhysicsError(self._diagnose(tick))
+            if trace is not None:
+                self._record_tick(trace, tick, left, right)
         self.last_wheel_commands[:, 0], self.last_wheel_commands[:, 1] = left, right
         return self._finish_drive(target_cells, targets_xy)
+
+    def _start_trace(self) -> dict[str, np.ndarray] | None:
+        if not self.trace:
+            self.last_trace = None
+            return None
+        ticks, n = self.config.control_ticks, self.num_robots
+        self.last_trace = {"time": np.empty(ticks), "wheel_cmd": np.empty((ticks, n, 2)),
+                           "wheel_speed": np.empty((ticks, n, 2))}
+        return self.last_trace
+
+    def _record_tick(self, trace: dict[str, np.ndarray], tick: int, left: np.ndarray, right: np.ndarray) -> None:
+        trace["time"][tick] = self.data.time
+        trace["wheel_cmd"][tick, :, 0], trace["wheel_cmd"][tick, :, 1] = left, right
+        trace["wheel_speed"][tick] = self.data.qvel[self._wheel_dof]
 
     def _finish_drive(self, target_cells: np.ndarray, targets_xy: np.ndarray) -> np.ndarray:
         self.last_target_cells = np.asarray(target_cells, dtype=np.int64).reshape(self.num_robots, 2).copy()
@@ -190,10 +211,13 @@ class PhysicsWorld:
         """drive() with this episode's draw: noisy sensed poses, latency, the randomized model."""
         self._warnings_at_drive = self.data.warning.number.copy()
         self.control_steps += 1
+        trace = self._start_trace()
         for tick in range(self.config.control_ticks):
             v, w = controller.pursuit(self.sensed_poses(), targets_xy)
             left, right = controller.wheel_speeds(v, w)
             self._tick(left, right, tick)
+            if trace is not None:
+                self._record_tick(trace, tick, left, right)
         self.last_wheel_commands[:, 0], self.last_wheel_commands[:, 1] = left, right
         return self._finish_drive(target_cells, targets_xy)
 

@@ -25,8 +25,8 @@ Entities
 ``/world/trails/robot_i``        LineStrips3D: the robot's path so far this episode
 ``/rewards/{raw,rescaled}/robot_i``, ``/return/robot_i``, ``/reputation/robot_i``,
 ``/action/robot_i``              Scalars per robot
-``/wheels/robot_i/{cmd,measured}_{left,right}``   wheel speeds [rad/s] at the end of each control
-                                 period (physics backend)
+``/wheels/robot_i/{cmd,measured}_{left,right}``   wheel speeds [rad/s] at every controller tick (20 Hz,
+                                 physics backend; on the sim_time timeline)
 ``/tracking_error/robot_i``      distance [m] from the target cell centre after each step (physics)
 ``/events/{takes,episode,reputation,norm,training}``   TextLog: "robot_2 cleared pile 3",
                                  episode summaries, reputation changes, the norm's rationale
@@ -284,6 +284,7 @@ class _Episode:
     wheel_cmd: list = field(default_factory=list)  # (N, 2)
     wheel_meas: list = field(default_factory=list)
     tracking: list = field(default_factory=list)  # (N,) distance [m] from the target cell centre
+    ticks: list = field(default_factory=list)  # physics: PhysicsWorld.last_trace of every step (20 Hz)
     texts: list = field(default_factory=list)  # (step, time, text, level)
     coop: np.ndarray | None = None
     returns: np.ndarray | None = None
@@ -480,6 +481,8 @@ class RerunRecorder:
         if self._ep is not None:
             self.end_episode(env)
         self.prepare(env)
+        if env.backend == "physics":  # keep every controller tick: wheel speeds at 20 Hz, not per grid step
+            env.world.trace = True
         rr, rec = self._rr, self.rec
         n = len(self.agents)
         self._step += 1
@@ -518,6 +521,8 @@ class RerunRecorder:
         ep.rescaled.append(raw.copy() if rescaled is None else _per_robot(rescaled, agents))
         ep.actions.append(_per_robot(actions, agents))
         if env.backend == "physics":
+            if getattr(env.world, "last_trace", None) is not None:
+                ep.ticks.append({k: v.copy() for k, v in env.world.last_trace.items()})
             ep.wheel_cmd.append(np.array(env.world.last_wheel_commands, dtype=np.float64))
             ep.wheel_meas.append(np.array(env.world.wheel_speeds(), dtype=np.float64))
             error = getattr(env.world, "last_tracking_error", None)  # newer PhysicsWorld only
@@ -604,7 +609,18 @@ class RerunRecorder:
                                      ("/action", ep.actions)):
                     rec.send_columns(f"{name}/{agent}", indexes=acted,
                                      columns=rr.Scalars.columns(scalars=np.stack(values)[:, i]))
-                if ep.wheel_cmd:
+                if ep.ticks:  # every controller tick, on the sim_time timeline
+                    tick_time = ep.time_offset + np.concatenate([t["time"] for t in ep.ticks])
+                    tick_index = [rr.TimeColumn("sim_time", duration=tick_time),
+                                  rr.TimeColumn("episode", sequence=np.full(len(tick_time), ep.index))]
+                    cmd = np.concatenate([t["wheel_cmd"][:, i] for t in ep.ticks])
+                    meas = np.concatenate([t["wheel_speed"][:, i] for t in ep.ticks])
+                    for side, col in (("left", 0), ("right", 1)):
+                        rec.send_columns(f"/wheels/{agent}/cmd_{side}", indexes=tick_index,
+                                         columns=rr.Scalars.columns(scalars=cmd[:, col]))
+                        rec.send_columns(f"/wheels/{agent}/measured_{side}", indexes=tick_index,
+                                         columns=rr.Scalars.columns(scalars=meas[:, col]))
+                elif ep.wheel_cmd:
                     cmd, meas = np.stack(ep.wheel_cmd)[:, i], np.stack(ep.wheel_meas)[:, i]
                     for side, col in (("left", 0), ("right", 1)):
                         rec.send_columns(f"/wheels/{agent}/cmd_{side}", indexes=acted,

@@ -43,6 +43,18 @@ def _series(df, entity):
     return (np.array([r[0] for r in rows]), np.array([r[1] for r in rows])) if rows else (None, None)
 
 
+def _tick_series(ticks, entity, episode):
+    """A per-tick series (wheel speeds) of one episode against simulated seconds."""
+    col = f"{entity}:Scalars:scalars"
+    if ticks is None or col not in ticks:
+        return None, None
+    rows = ticks[(np.asarray(ticks["episode"]) == episode) & ticks[col].notna()]
+    if not len(rows):
+        return None, None
+    seconds = rows["sim_time"].to_numpy().astype("timedelta64[ns]").astype(np.int64) / 1e9
+    return seconds, np.array([_first(v) for v in rows[col]])
+
+
 def draw_summary(path: str | Path, out: str | Path, episode: int = 0) -> Path:
     import matplotlib
 
@@ -51,6 +63,7 @@ def draw_summary(path: str | Path, out: str | Path, episode: int = 0) -> Path:
     from matplotlib.patches import Polygon, Rectangle
 
     df = read_recording(path, include_tombstone_columns=True)
+    ticks = read_recording(path, index="sim_time")  # wheel speeds are logged every controller tick
     robots = sorted({c.split(":")[0].rsplit("/", 1)[1] for c in df.columns
                      if c.startswith("/world/robots/") and c.endswith("Transform3D:translation")})
     items = sorted({c.split(":")[0].split("/")[3] for c in df.columns
@@ -104,16 +117,17 @@ def draw_summary(path: str | Path, out: str | Path, episode: int = 0) -> Path:
             colour = ROBOT_COLOURS[i % len(ROBOT_COLOURS)]
             entity = prefix.format(robot=robot) if "{robot}" in prefix else f"{prefix}/{robot}"
             frame = df if prefix == "/reputation" else ep
-            x, y = _series(frame, entity)
+            wheels = "{robot}" in prefix
+            x, y = _tick_series(ticks, entity, episode) if wheels else _series(frame, entity)
             if x is not None:
                 pax.step(x, y, where="post", color=colour, label=robot) if prefix in ("/reputation", "/action") \
-                    else pax.plot(x, y, color=colour, label=robot)
-            if "{robot}" in prefix:
-                x, y = _series(ep, f"/wheels/{robot}/cmd_left")
+                    else pax.plot(x, y, color=colour, label=robot, lw=0.8 if wheels else 1.5)
+            if wheels:
+                x, y = _tick_series(ticks, f"/wheels/{robot}/cmd_left", episode)
                 if x is not None:
-                    pax.plot(x, y, color=colour, ls=":")
+                    pax.plot(x, y, color=colour, ls=":", lw=0.8)
         pax.set_title(title, fontsize=9)
-        pax.set_xlabel("step", fontsize=8)
+        pax.set_xlabel("simulated time [s]" if "{robot}" in prefix else "step", fontsize=8)
         pax.tick_params(labelsize=7)
 
     tax = fig.add_subplot(grid[2, 0])
