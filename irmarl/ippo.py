@@ -16,7 +16,6 @@ update depends on another's gradients.
 from __future__ import annotations
 
 import math
-import os
 import time
 from dataclasses import asdict, dataclass, field
 

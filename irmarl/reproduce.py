@@ -13,7 +13,6 @@ import json
 import math
 import multiprocessing as mp
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np

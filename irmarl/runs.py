@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import json
 import math
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from irmarl.baselines import random_policy_metrics, theoretical_max_return
 from irmarl.config import ConfigError, WorldConfig
@@ -26,6 +26,7 @@ from irmarl.run_config import dump_run_config
 
 CHECKPOINT = "checkpoint.pt"
 METRICS = "metrics.csv"
+REASONS = "llm_reasons.jsonl"  # the LLM norm's last verdict and reason per robot, one line per iteration
 # Differ between an interrupted and an uninterrupted run by design (wall clock).
 TIMING_KEYS = ("sps",)
 
@@ -59,6 +60,24 @@ def _truncate_metrics(path: Path, last_iteration: int) -> None:
     tmp.replace(path)
 
 
+def _log_reasons(path: Path, iteration: int, norm) -> None:
+    """Append the norm's last judged record: per robot its score, verdict source and reason."""
+    scores = np.asarray(getattr(norm, "last_scores", np.zeros((0, 0))))
+    sources = getattr(norm, "last_sources", [])
+    row = {"iteration": iteration, "reasons": list(norm.last_reasons[-1]),
+           "scores": [round(float(x), 4) for x in scores[-1]] if scores.size else [],
+           "source": sources[-1] if sources else ""}
+    with open(path, "a") as fh:
+        fh.write(json.dumps(row) + "\n")
+
+
+def _truncate_reasons(path: Path, last_iteration: int) -> None:
+    if path.is_file():
+        keep = [line for line in path.read_text().splitlines()
+                if line.strip() and json.loads(line)["iteration"] <= last_iteration]
+        path.write_text("".join(f"{line}\n" for line in keep))
+
+
 def _make_norm(args: Args, out: Path) -> Norm | None:
     """The LLM norm when asked for (its response cache lives in the run directory by default)."""
     if args.norm != "llm":
@@ -86,6 +105,7 @@ def train(args: Args, env_config: WorldConfig, resume: bool = False, norm: Norm 
             raise ConfigError("config", f"--resume: {ckpt} was written with a different config")
         trainer.load_state_dict(state)
         _truncate_metrics(metrics_path, trainer.iteration)
+        _truncate_reasons(out / REASONS, trainer.iteration)
     (out / "config.toml").write_text(dump_run_config(args, env_config))
     viz = None
     if args.rerun != "off":  # needs the rerun extra; see irmarl.record.TrainingRecorder
@@ -108,6 +128,8 @@ def train(args: Args, env_config: WorldConfig, resume: bool = False, norm: Norm 
                     writer.writeheader()
             writer.writerow(metrics)
             fh.flush()
+            if getattr(trainer.norm, "last_reasons", None):
+                _log_reasons(out / REASONS, trainer.iteration, trainer.norm)
             if viz is not None:
                 viz.on_iteration(trainer, metrics)
             last = trainer.iteration == trainer.num_iterations

@@ -351,3 +351,8 @@ def test_irppo_trains_with_the_llm_norm(tmp_path):
     assert last["llm_fallback_rate"] < 0.5 and last["llm_latency_mean_s"] > 0
     assert (out / "llm_cache").exists()
     assert 0.0 <= last["reputation"] <= 1.0
+    import json
+
+    reasons = [json.loads(line) for line in (out / "llm_reasons.jsonl").read_text().splitlines()]
+    assert [r["iteration"] for r in reasons] == [1, 2, 3, 4]  # one line per iteration, every robot
+    assert all(len(r["reasons"]) == 4 and all(isinstance(x, str) and x for x in r["reasons"]) for r in reasons)
