@@ -23,7 +23,7 @@ import torch
 import irmarl
 from irmarl.config import WorldConfig, make_config
 from irmarl.constants import NUM_ACTIONS
-from irmarl.ippo import COOP_EVENT, Args, RobotAgents
+from irmarl.ippo import Args, RobotAgents
 from irmarl.reputation import Interactions, initial_reputations, make_norm
 
 
@@ -83,7 +83,7 @@ def evaluate(policy, env_config: WorldConfig, args: Args, backend: str = "grid",
     n = env_config.num_robots
     reps = initial_reputations(args.initial_reputation, (n,), rng)
     returns, taken, coop, rep_log, lengths = [], [], [], [], []
-    coop_key = COOP_EVENT[game]
+    coop_key = env.game.coop_event
     for episode in range(episodes):
         obs, _ = env.reset(seed=seed * 100_003 + episode)
         env.set_reputations(reps)

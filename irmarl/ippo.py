@@ -31,7 +31,6 @@ from irmarl.llm.config import LLMConfig
 from irmarl.reputation import (INITIAL, NORMS, TRANSFORMS, Interactions, Norm, initial_reputations,
                                make_norm, rescale_rewards)
 
-COOP_EVENT = {"snowdrift": "cleared", "staghunt": "stags"}
 LLM_METRICS = ("calls", "cache_hits", "retries", "fallbacks", "fallback_rate", "latency_mean_s", "latency_p95_s")
 
 
@@ -297,7 +296,7 @@ class Trainer:
         torch.manual_seed(args.seed)
         self.env = BatchedGridEnv(env_config, args.num_envs, seed=args.seed)
         self.game_name = self.env.game.name
-        self.coop_event = COOP_EVENT[self.game_name]
+        self.coop_event = self.env.game.coop_event
         self.num_items = len(self.env.game.item_kinds)
         self.norm = norm if norm is not None else make_norm(args.norm, args.norm_threshold)
         n = env_config.num_robots

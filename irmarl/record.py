@@ -29,8 +29,6 @@ import irmarl
 from irmarl.config import ConfigError, WorldConfig, game_name, make_config
 from irmarl.reputation import Interactions, Norm, initial_reputations, make_norm, rescale_rewards
 
-COOP_EVENT = {"snowdrift": "cleared", "staghunt": "stags"}  # as irmarl.ippo.COOP_EVENT
-
 
 @dataclass
 class EpisodeTrace:
@@ -73,7 +71,7 @@ def run_episodes(policy, env_config: WorldConfig, args, *, backend: str = "grid"
     n = env_config.num_robots
     reps = (initial_reputations(args.initial_reputation, (n,), rng) if reputations is None
             else np.asarray(reputations, np.float32).reshape(n).copy())
-    coop_key = COOP_EVENT[game]
+    coop_key = env.game.coop_event
     agents = env.possible_agents
     physics = env.backend == "physics"
     traces = []

@@ -94,6 +94,7 @@ class Game:
     name: str
     config: WorldConfig
     event_names: tuple[str, ...]
+    coop_event: str  # the event a norm counts as a cooperative act
     reward_names: tuple[str, ...]
 
     @property
@@ -156,6 +157,7 @@ class SnowdriftGame(Game):
     config: SnowdriftConfig = field(default_factory=SnowdriftConfig)
     name = "snowdrift"
     event_names = ("cleared",)
+    coop_event = "cleared"  # what a norm counts as a cooperative act
     reward_names = ("benefit", "cost")
 
     @property
@@ -186,6 +188,7 @@ class StagHuntGame(Game):
     config: StagHuntConfig = field(default_factory=StagHuntConfig)
     name = "staghunt"
     event_names = ("hares", "stags")
+    coop_event = "stags"  # taking part in a stag hunt; hares help nobody else
     reward_names = ("hare", "stag")
 
     @property

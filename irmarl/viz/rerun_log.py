@@ -65,7 +65,7 @@ DEFAULT_GEOM_RGBA = np.array([0.5, 0.5, 0.5, 1.0])
 FLOOR_RGBA = np.array([0.80, 0.83, 0.86, 1.0])
 TRAIL_RADIUS = 0.006
 TRAIL_Z = 0.004
-COOP_WORDS = {"snowdrift": ("cleared", "pile(s) cleared"), "staghunt": ("stags", "stag hunt(s) joined")}
+COOP_WORDS = {"snowdrift": "pile(s) cleared", "staghunt": "stag hunt(s) joined"}
 
 def robot_rgba(index: int, lighten: float = 0.0) -> np.ndarray:
     rgb = np.array(ROBOT_COLOURS[index % len(ROBOT_COLOURS)])
@@ -521,16 +521,13 @@ class RerunRecorder:
         ep.rescaled.append(raw.copy() if rescaled is None else _per_robot(rescaled, agents))
         ep.actions.append(_per_robot(actions, agents))
         if env.backend == "physics":
-            if getattr(env.world, "last_trace", None) is not None:
+            if env.world.last_trace is not None:
                 ep.ticks.append({k: v.copy() for k, v in env.world.last_trace.items()})
             ep.wheel_cmd.append(np.array(env.world.last_wheel_commands, dtype=np.float64))
             ep.wheel_meas.append(np.array(env.world.wheel_speeds(), dtype=np.float64))
-            error = getattr(env.world, "last_tracking_error", None)  # newer PhysicsWorld only
-            if error is not None:
-                ep.tracking.append(np.array(error, dtype=np.float64).reshape(len(agents)))
-        coop_key = COOP_WORDS.get(self.game_name, (None,))[0]
-        if infos is not None and coop_key is not None:
-            ep.coop += [float(infos[a].get(coop_key, 0)) for a in agents]
+            ep.tracking.append(np.array(env.world.last_tracking_error, dtype=np.float64).reshape(len(agents)))
+        if infos is not None:
+            ep.coop += [float(infos[a].get(env.game.coop_event, 0)) for a in agents]
         self._log_takes(env, ep)
         ep.terminated = not bool(env.state.item_alive[0].any())
         self._log_frame(ep, frame)
@@ -561,7 +558,7 @@ class RerunRecorder:
         how = "every item taken" if ep.terminated else "step limit"
         rets = ", ".join(f"{a} {r:g}" for a, r in zip(agents, ep.returns))
         self._text(ep, "episode", f"episode {ep.index} ended after {length} steps ({how}); returns: {rets}")
-        word = COOP_WORDS.get(self.game_name, (None, "cooperative acts"))[1]
+        word = COOP_WORDS.get(self.game_name, "cooperative acts")
         if next_reputations is not None:
             nxt = np.asarray(next_reputations, dtype=np.float64).reshape(len(agents))
             for i, agent in enumerate(agents):
