@@ -4,10 +4,9 @@
     irmarl record --random --game ssg --out random.rrd --env height=5 --env width=5
     irmarl replay episode.rrd                       # opens the rerun viewer on it
 
-:func:`run_episodes` is the episode loop: the same seeds, reputations and norm
-as :func:`irmarl.evaluate.evaluate` (so ``irmarl record`` shows the episodes
-``irmarl eval`` scores), with an optional :class:`irmarl.viz.rerun_log.EpisodeRecorder`
-that only observes. :class:`TrainingRecorder` is what ``irmarl train --rerun ...``
+:func:`irmarl.evaluate.run_episodes` is the episode loop that ``irmarl eval``
+scores too (so ``irmarl record`` shows the episodes ``irmarl eval`` scores), with
+an optional :class:`irmarl.viz.rerun_log.EpisodeRecorder` that only observes. :class:`TrainingRecorder` is what ``irmarl train --rerun ...``
 hooks into the training loop.
 """
 
@@ -20,106 +19,14 @@ import shutil
 import subprocess
 import sys
 import warnings
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 import irmarl
 from irmarl.config import ConfigError, WorldConfig, game_name, make_config
-from irmarl.reputation import Interactions, Norm, initial_reputations, make_norm, rescale_rewards
-
-
-@dataclass
-class EpisodeTrace:
-    """What happened in one episode (returned whether or not it was recorded)."""
-
-    seed: int
-    reputations: np.ndarray  # (N,) in force during the episode
-    next_reputations: np.ndarray  # (N,) the norm's verdict, in force in the next episode
-    actions: np.ndarray  # (T, N)
-    rewards: np.ndarray  # (T, N) raw
-    rescaled: np.ndarray  # (T, N) by args.transform with the reputations in force
-    cells: np.ndarray  # (T + 1, N, 2) robot cells, row 0 after reset
-    poses: np.ndarray | None  # (T + 1, N, 3) physics poses (x, y, yaw); None on the grid backend
-    taken_at: np.ndarray  # (M,) step at which each item was taken, -1 if never
-    coop: np.ndarray  # (N,) cooperative acts
-
-
-def default_norm(args) -> Norm:
-    """The norm evaluate() uses: the run's own, or the threshold rule in place of the LLM."""
-    return make_norm(args.norm if args.norm != "llm" else "threshold", args.norm_threshold)
-
-
-def run_episodes(policy, env_config: WorldConfig, args, *, backend: str = "grid", episodes: int = 1,
-                 seed: int = 0, greedy: bool = False, recorder=None, frames: bool = False,
-                 norm: Norm | None = None, reputations=None, env=None) -> list[EpisodeTrace]:
-    """Run ``episodes`` episodes of ``policy`` (``policy(obs (N, D), rng, greedy) -> (N,)``),
-    evolving reputations between them with ``norm``; log them to ``recorder`` if given.
-
-    ``reputations`` overrides the initial ones (default: ``args.initial_reputation``);
-    ``frames`` renders a top-down camera image per step for the recorder (needs MUJOCO_GL).
-    A norm's optional ``last_reasons`` attribute is passed on as the rationale.
-    """
-    game = game_name(args.game)
-    own_env = env is None
-    if own_env:
-        env = irmarl.make_env(game, backend=backend, render_mode="rgb_array" if frames else None,
-                              **dataclasses.asdict(env_config))
-    norm = default_norm(args) if norm is None else norm
-    rng = np.random.default_rng(seed)
-    n = env_config.num_robots
-    reps = (initial_reputations(args.initial_reputation, (n,), rng) if reputations is None
-            else np.asarray(reputations, np.float32).reshape(n).copy())
-    coop_key = env.game.coop_event
-    agents = env.possible_agents
-    physics = env.backend == "physics"
-    traces = []
-    try:
-        for episode in range(episodes):
-            ep_seed = seed * 100_003 + episode
-            obs, _ = env.reset(seed=ep_seed)
-            env.set_reputations(reps)
-            if recorder is not None:
-                recorder.begin_episode(env, reps, seed=ep_seed, frame=env.render() if frames else None)
-            cells = [env.state.robot_cells[0].copy()]
-            poses = [env.world.poses()] if physics else None
-            taken_at = np.full(len(env.game.item_kinds), -1)
-            acts_log, raw_log, scaled_log = [], [], []
-            ret, coop = np.zeros(n), np.zeros(n)
-            while env.agents:
-                stacked = np.stack([obs[a] for a in agents])
-                actions = np.asarray(policy(stacked, rng, greedy))
-                alive_before = env.state.item_alive[0].copy()
-                obs, rew, _, _, infos = env.step({a: int(actions[i]) for i, a in enumerate(agents)})
-                raw = np.array([rew[a] for a in agents], dtype=np.float64)
-                scaled = rescale_rewards(raw[None], reps[None].astype(np.float64), args.selfishness,
-                                         args.transform)[0]
-                ret += raw
-                coop += [infos[a][coop_key] for a in agents]
-                acts_log.append(actions.astype(np.int64))
-                raw_log.append(raw)
-                scaled_log.append(scaled)
-                cells.append(env.state.robot_cells[0].copy())
-                if physics:
-                    poses.append(env.world.poses())
-                taken_at[alive_before & ~env.state.item_alive[0]] = len(acts_log)
-                if recorder is not None:
-                    recorder.log_step(env, actions, raw, infos, rescaled=scaled,
-                                      frame=env.render() if frames else None)
-            data = Interactions(game, coop[None], {coop_key: coop[None]}, ret[None], np.ones(1), reps[None])
-            nxt = np.asarray(norm(data), np.float32)[0]
-            if recorder is not None:
-                recorder.end_episode(env, nxt, getattr(norm, "last_reasons", None))
-            traces.append(EpisodeTrace(ep_seed, reps.copy(), nxt.copy(), np.array(acts_log).reshape(-1, n),
-                                       np.array(raw_log).reshape(-1, n), np.array(scaled_log).reshape(-1, n),
-                                       np.array(cells), None if poses is None else np.array(poses),
-                                       taken_at, coop))
-            reps = nxt
-    finally:
-        if own_env:
-            env.close()
-    return traces
+from irmarl.evaluate import default_norm, run_episodes
+from irmarl.reputation import Norm
 
 
 # ---------------------------------------------------------------------------

@@ -16,9 +16,8 @@ import irmarl  # noqa: E402
 from irmarl.cli import main as cli  # noqa: E402
 from irmarl.config import make_config  # noqa: E402
 from irmarl.constants import ACTION_DELTAS  # noqa: E402
-from irmarl.evaluate import RandomPolicy  # noqa: E402
+from irmarl.evaluate import RandomPolicy, run_episodes  # noqa: E402
 from irmarl.ippo import Args  # noqa: E402
-from irmarl.record import run_episodes  # noqa: E402
 from irmarl.viz.rerun_log import RerunRecorder  # noqa: E402
 
 CONFIG = make_config("ssg", num_robots=2, num_piles=2, height=4, width=4, max_steps=6)

@@ -3,7 +3,7 @@
     python -m irmarl.viz.bench_rerun [--episodes 20] [--physics_episodes 3] [--repeats 3]
 
 Per backend it times episodes of a uniform random policy through
-:func:`irmarl.record.run_episodes` on one env, alternating "off" (no recorder)
+:func:`irmarl.evaluate.run_episodes` on one env, alternating "off" (no recorder)
 and "on" (a RerunRecorder saving to a temporary .rrd, flushed and closed inside
 the timed block) ``--repeats`` times, and reports the best time per grid step
 of each and their ratio. The recorder's one-time setup (blueprint, arena and
@@ -22,9 +22,8 @@ from pathlib import Path
 
 import irmarl
 from irmarl.config import make_config
-from irmarl.evaluate import RandomPolicy
+from irmarl.evaluate import RandomPolicy, run_episodes
 from irmarl.ippo import Args
-from irmarl.record import run_episodes
 from irmarl.viz.rerun_log import RerunRecorder
 
 
