@@ -21,16 +21,13 @@ from irmarl.baselines import random_policy_metrics, theoretical_max_return
 from irmarl.config import WorldConfig
 from irmarl.resources import train_config
 from irmarl.run_config import load_run_config
-from irmarl.runs import METRICS, read_metrics, run_dir, train
+from irmarl.runs import METRICS, read_metrics, train_job
 
 FINAL_WINDOW = 10  # iterations averaged for a run's "final" value
 
 
 def _train_job(job: tuple[str, list[str]]) -> str:
-    args, env = load_run_config(job[0], job[1])
-    out = run_dir(args)
-    resume = (out / "checkpoint.pt").exists()
-    return str(train(args, env, resume=resume))
+    return str(train_job(*job))
 
 
 def run_jobs(jobs: list[tuple[str, list[str]]], workers: int) -> list[Path]:

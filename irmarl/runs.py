@@ -97,13 +97,16 @@ def train(args: Args, env_config: WorldConfig, resume: bool = False, norm: Norm 
                           "or choose another --name / --seed (nothing was overwritten)")
     out.mkdir(parents=True, exist_ok=True)
     trainer = Trainer(args, env_config, norm if norm is not None else _make_norm(args, out))
-    if resume and ckpt.exists():
-        state = load_checkpoint(ckpt)
-        saved = {k: v for k, v in state["args"].items() if k not in ("quiet", "total_steps")}
-        now = {k: v for k, v in dataclasses.asdict(args).items() if k not in ("quiet", "total_steps")}
-        if saved != now or state["env_config"] != dataclasses.asdict(env_config):
-            raise ConfigError("config", f"--resume: {ckpt} was written with a different config")
-        trainer.load_state_dict(state)
+    if resume:
+        if ckpt.exists():
+            state = load_checkpoint(ckpt)
+            saved = {k: v for k, v in state["args"].items() if k not in ("quiet", "total_steps")}
+            now = {k: v for k, v in dataclasses.asdict(args).items() if k not in ("quiet", "total_steps")}
+            if saved != now or state["env_config"] != dataclasses.asdict(env_config):
+                raise ConfigError("config", f"--resume: {ckpt} was written with a different config")
+            trainer.load_state_dict(state)
+        # Rows written after the checkpoint (or, with none, by an attempt that died before its
+        # first one) are recomputed, so drop them.
         _truncate_metrics(metrics_path, trainer.iteration)
         _truncate_reasons(out / REASONS, trainer.iteration)
     (out / "config.toml").write_text(dump_run_config(args, env_config))
@@ -146,6 +149,15 @@ def train(args: Args, env_config: WorldConfig, resume: bool = False, norm: Norm 
         trainer.norm.close()
     plot_curves(out, env_config)
     return out
+
+
+def train_job(config: str | Path, argv: list[str]) -> Path:
+    """Train one config (with ``--key value`` overrides) to the end, resuming whatever an
+    earlier attempt of the same run left; a finished run returns at once. For sweeps."""
+    from irmarl.run_config import load_run_config
+
+    args, env = load_run_config(config, argv)
+    return train(args, env, resume=run_dir(args).exists())
 
 
 def load_checkpoint(path: str | Path) -> dict:

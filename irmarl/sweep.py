@@ -100,15 +100,12 @@ def load_sweep(path: str | Path) -> Sweep:
 
 
 def _run_trial(config: str, argv: list[str]) -> dict:
-    """One training run (on a Ray worker): resumes if a checkpoint exists, returns its final metrics."""
+    """One training run (on a Ray worker): resumes an earlier attempt, returns its final metrics."""
     from irmarl.reproduce import final_value
-    from irmarl.run_config import load_run_config
-    from irmarl.runs import METRICS, read_metrics, run_dir, train
+    from irmarl.runs import METRICS, read_metrics, train_job
 
     start = time.perf_counter()
-    args, env = load_run_config(config, argv)
-    out = run_dir(args)
-    train(args, env, resume=(out / "checkpoint.pt").exists() or (out / METRICS).exists())
+    out = train_job(config, argv)
     rows = read_metrics(out / METRICS)
     return {"run_dir": str(out), "final_return": final_value(out), "final_taken_fraction":
             final_value(out, "taken_fraction"), "env_steps": rows[-1]["global_step"],

@@ -120,3 +120,16 @@ def test_checkpoint_header_checksum_and_format(tmp_path):
     with pytest.raises(checkpoint.CheckpointError, match="not an irmarl"):
         checkpoint.load(path)
     assert not list(tmp_path.glob("*.tmp*"))
+
+
+def test_train_job_resumes_an_attempt_that_died_before_its_first_checkpoint(tmp_path):
+    from irmarl.runs import train_job
+
+    argv = [*SMALL, "--runs_dir", str(tmp_path), "--total_steps", "400"]
+    out = train_job(train_config("ssg_irppo"), argv)
+    reference = read_metrics(out / "metrics.csv")
+    (out / "checkpoint.pt").unlink()  # as if killed after writing rows but before any checkpoint
+    assert train_job(train_config("ssg_irppo"), argv) == out
+    rows = read_metrics(out / "metrics.csv")
+    assert [r["iteration"] for r in rows] == [1.0, 2.0]  # no rows left over from the dead attempt
+    assert [r["return"] for r in rows] == [r["return"] for r in reference]
