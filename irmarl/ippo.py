@@ -188,9 +188,6 @@ class RobotAgents(nn.Module):
             action = dist.sample()
         return action, dist.log_prob(action), dist.entropy(), self.value(x)
 
-    def per_robot_parameters(self) -> list[nn.Parameter]:
-        return list(self.parameters())
-
 
 def clip_grad_norm_per_robot(params: list[nn.Parameter], max_norm: float) -> torch.Tensor:
     """Clip each robot's gradient (leading dimension) to ``max_norm``; returns the norms."""
@@ -389,7 +386,7 @@ class Trainer:
         b_obs, b_act, b_logp = flat(obs_buf), flat(act_buf), flat(logp_buf)
         b_adv, b_ret, b_val = flat(adv), flat(returns), flat(val_buf)
         mb_size = self.batch_size // args.num_minibatches
-        params = self.agents.per_robot_parameters()
+        params = list(self.agents.parameters())  # each with the robot (or copy) as its first dimension
         stats = {"pg_loss": 0.0, "v_loss": 0.0, "entropy": 0.0, "approx_kl": 0.0, "clipfrac": 0.0}
         for _ in range(args.update_epochs):
             perm = torch.randperm(self.batch_size)
@@ -479,11 +476,3 @@ class Trainer:
         self.tracker.events = {k: v.copy() for k, v in state["tracker"]["events"].items()}
         self.batch_events = state["batch_events"].copy()
         self.batch_episodes = state["batch_episodes"]
-
-    def policy(self, obs: np.ndarray, greedy: bool = False) -> np.ndarray:
-        """Actions (B, N) for observations (B, N, D)."""
-        with torch.no_grad():
-            x = torch.as_tensor(obs, dtype=torch.float32).transpose(0, 1)
-            logits = self.agents._run(self.agents.actor, x)
-            a = logits.argmax(-1) if greedy else Categorical(logits=logits).sample()
-        return a.T.numpy()

@@ -70,6 +70,9 @@ class BatchedPhysicsEnv(BatchedGridEnv):
         self.workers = min(workers, num_envs)
         self.heading_rng = np.random.default_rng([seed, 1])
         self._slices = [s for s in np.array_split(np.arange(num_envs), self.workers) if len(s)]
+        # world b lives in slice _slice_of[b] at position _local_of[b]
+        self._slice_of = np.concatenate([np.full(len(s), k) for k, s in enumerate(self._slices)])
+        self._local_of = np.concatenate([np.arange(len(s)) for s in self._slices])
         self._local: _Slice | None = None
         self._conns, self._procs = [], []
         if self.workers == 1:
@@ -105,16 +108,10 @@ class BatchedPhysicsEnv(BatchedGridEnv):
         jobs = [[] for _ in self._slices]
         for b in idx:
             headings = self.heading_rng.uniform(-np.pi, np.pi, self.num_robots)
-            s, local = self._locate(b)
-            jobs[s].append((local, self.state.robot_cells[b], self.state.item_cells[b], headings))
+            jobs[self._slice_of[b]].append((self._local_of[b], self.state.robot_cells[b],
+                                            self.state.item_cells[b], headings))
         if any(jobs):
             self._broadcast([("reset", j) for j in jobs])
-
-    def _locate(self, b: int) -> tuple[int, int]:
-        for s, index in enumerate(self._slices):
-            if index[0] <= b <= index[-1]:
-                return s, int(b - index[0])
-        raise IndexError(b)
 
     def world_cells(self) -> np.ndarray:
         """(B, N, 2) cells read from every world's real robot poses."""
@@ -134,8 +131,7 @@ class BatchedPhysicsEnv(BatchedGridEnv):
         outcome = self.game.resolve(self.state, reached)
         hides = [[] for _ in self._slices]
         for b, k in zip(*np.nonzero(outcome.items_taken)):
-            s, local = self._locate(int(b))
-            hides[s].append((local, int(k)))
+            hides[self._slice_of[b]].append((self._local_of[b], int(k)))
         done = outcome.terminated | outcome.truncated
         if any(hides):
             self._broadcast([("hide", h) for h in hides])
