@@ -17,7 +17,7 @@ import argparse
 import json
 import sys
 
-from irmarl.config import ConfigError
+from irmarl.games.config import ConfigError
 
 
 def _train(argv: list[str]) -> int:
@@ -27,8 +27,8 @@ def _train(argv: list[str]) -> int:
     parser.add_argument("--resume", action="store_true", help="continue from the run's last checkpoint")
     known, rest = parser.parse_known_args(argv)
     from irmarl.resources import train_config
-    from irmarl.run_config import load_run_config
-    from irmarl.runs import train
+    from irmarl.training.run_config import load_run_config
+    from irmarl.training.runs import train
 
     try:
         path = train_config(known.config)
@@ -53,7 +53,7 @@ def _eval(argv: list[str]) -> int:
     parser.add_argument("--rand", action="append", default=[], metavar="FIELD=VALUE",
                         help="a randomization range (irmarl.physics.randomize.RandomizationConfig), repeatable")
     a = parser.parse_args(argv)
-    from irmarl.evaluate import RandomPolicy, TrainedPolicy, evaluate, evaluate_randomized
+    from irmarl.training.evaluate import RandomPolicy, TrainedPolicy, evaluate, evaluate_randomized
 
     if (a.randomize or a.rand) and a.backend != "physics":
         raise ConfigError("randomize", "needs --backend physics")
@@ -82,7 +82,7 @@ def _reproduce(argv: list[str]) -> int:
     parser.add_argument("--workers", type=int, default=2, help="parallel training processes")
     parser.add_argument("--total_steps", type=int, default=None)
     a = parser.parse_args(argv)
-    from irmarl import reproduce
+    from irmarl.experiments import reproduce as reproduce
 
     out = a.out or f"runs/{a.experiment}"
     if a.experiment == "phase":
@@ -103,10 +103,10 @@ def _export(argv: list[str]) -> int:
     parser.add_argument("--game", default="ssg")
     parser.add_argument("--num_robots", type=int, default=None)
     a = parser.parse_args(argv)
-    from irmarl.config import game_name as config_game_name
-    from irmarl.config import make_config
+    from irmarl.games.config import game_name as config_game_name
+    from irmarl.games.config import make_config
     from irmarl.physics.scene import export_scene
-    from irmarl.rules import make_game
+    from irmarl.games.rules import make_game
 
     fields = {} if a.num_robots is None else {"num_robots": a.num_robots}
     config = make_config(a.game, **fields)
@@ -119,31 +119,31 @@ def _export(argv: list[str]) -> int:
 
 
 def _sweep(argv: list[str]) -> int:
-    from irmarl import sweep
+    from irmarl.experiments import sweep as sweep
 
     return sweep.main(argv)
 
 
 def _bench(argv: list[str]) -> int:
-    from irmarl import bench
+    from irmarl.tools import bench as bench
 
     return bench.main(argv) or 0
 
 
 def _record(argv: list[str]) -> int:
-    from irmarl.record import record_main
+    from irmarl.viz.record import record_main
 
     return record_main(argv)
 
 
 def _replay(argv: list[str]) -> int:
-    from irmarl.record import replay_main
+    from irmarl.viz.record import replay_main
 
     return replay_main(argv)
 
 
 def _export_policy(argv: list[str]) -> int:
-    from irmarl.export import main as export_main
+    from irmarl.deploy.export import main as export_main
 
     return export_main(argv)
 
@@ -162,25 +162,25 @@ def _deploy_sim(argv: list[str]) -> int:
     parser.add_argument("--randomize", action="store_true", help="domain randomization on the robots")
     parser.add_argument("--rand", action="append", default=[], metavar="FIELD=VALUE")
     a = parser.parse_args(argv)
-    from irmarl.config import make_config
+    from irmarl.games.config import make_config
     from irmarl.deploy.e2e import deploy_sim
     from irmarl.physics.randomize import RandomizationConfig
 
     if a.scripted:
         from irmarl.deploy.runtime import NearestItemPolicy
-        from irmarl.rules import make_game
+        from irmarl.games.rules import make_game
 
         config = make_config(a.game, **json.loads(a.config))
         policy = NearestItemPolicy(config, len(make_game(config).item_kinds))
     elif a.policy is None:
         raise ConfigError("policy", "give a checkpoint or policy.onnx, or --scripted")
     elif a.policy.endswith(".onnx"):
-        from irmarl.export import OnnxPolicy
+        from irmarl.deploy.export import OnnxPolicy
 
         policy = OnnxPolicy(a.policy)
         config = policy.env_config
     else:
-        from irmarl.evaluate import TrainedPolicy
+        from irmarl.training.evaluate import TrainedPolicy
 
         policy = TrainedPolicy.load(a.policy)
         config = policy.env_config

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import math
 
-from irmarl import bench
-from irmarl.agreement import Mismatch, agreement, report
+from irmarl.tools import bench as bench
+from irmarl.tools.agreement import Mismatch, agreement, report
 
 
 def test_agreement_returns_fractions() -> None:
@@ -46,7 +46,7 @@ def test_physics_bench_replays_the_env_exactly() -> None:
 
 
 def test_worker_and_trainer_benchmarks_return_rates():
-    from irmarl.bench import bench_physics_workers, bench_trainer
+    from irmarl.tools.bench import bench_physics_workers, bench_trainer
 
     rates = bench_physics_workers(num_envs=2, n_steps=1, repeats=1)
     assert set(rates) == {1, 2} and min(rates.values()) > 0

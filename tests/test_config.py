@@ -3,7 +3,7 @@
 import pytest
 
 import irmarl
-from irmarl.config import ConfigError, SnowdriftConfig, StagHuntConfig, make_config
+from irmarl.games.config import ConfigError, SnowdriftConfig, StagHuntConfig, make_config
 
 
 @pytest.mark.parametrize("game,fields,name", [

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from irmarl import constants as C
-from irmarl.config import SnowdriftConfig
-from irmarl.geometry import cell_to_xy
+from irmarl.physics import constants as C
+from irmarl.games.config import SnowdriftConfig
+from irmarl.physics.geometry import cell_to_xy
 from irmarl.physics import controller
 from irmarl.physics.world import PhysicsWorld
 

@@ -9,14 +9,14 @@ import time
 import numpy as np
 import pytest
 
-from irmarl.config import SnowdriftConfig
-from irmarl.constants import EAST, NORTH, STAY
+from irmarl.games.config import SnowdriftConfig
+from irmarl.games.constants import EAST, NORTH, STAY
 from irmarl.deploy import (DeploymentLoop, DeploymentTimeout, GridRuntime, NearestItemPolicy, Pose2D, PoseReport,
                            Twist, TwistCommand, UdpTransport, Vector3)
 from irmarl.deploy.e2e import deploy_sim
 from irmarl.deploy.messages import Control, MessageError, decode
 from irmarl.deploy.sim_robot import SimRobotServer
-from irmarl.geometry import cell_to_xy
+from irmarl.physics.geometry import cell_to_xy
 from irmarl.physics.randomize import RandomizationConfig
 
 CONFIG = SnowdriftConfig(num_robots=2, num_piles=3, height=5, width=5, max_steps=12)
@@ -24,8 +24,8 @@ LOCAL = ("127.0.0.1", 0)
 
 
 def tiny_trained_policy(config=CONFIG, iterations=3):
-    from irmarl.evaluate import TrainedPolicy
-    from irmarl.ippo import Args, Trainer
+    from irmarl.training.evaluate import TrainedPolicy
+    from irmarl.training.ippo import Args, Trainer
 
     args = Args(game="snowdrift", num_envs=8, num_steps=25, num_minibatches=2, update_epochs=2,
                 total_steps=8 * 25 * iterations, quiet=True, seed=3)
@@ -107,7 +107,7 @@ def test_runtime_refuses_bad_policy_actions():
 
 
 def test_nearest_item_policy():
-    from irmarl.obs import ObservationBuilder
+    from irmarl.games.obs import ObservationBuilder
 
     builder = ObservationBuilder(CONFIG, ["pile"] * 3)
     obs = builder(np.array([[[2, 2], [4, 0]]]), np.array([[[0, 2], [2, 4], [4, 1]]]), np.array([[True, False, True]]),

@@ -5,7 +5,7 @@ import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 import irmarl
-from irmarl.constants import EAST, NUM_ACTIONS
+from irmarl.games.constants import EAST, NUM_ACTIONS
 
 CASES = [("ssg", "grid"), ("ssh", "grid"), ("ssg", "physics"), ("ssh", "physics")]
 

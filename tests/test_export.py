@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import torch
 
-from irmarl import checkpoint
-from irmarl.config import SnowdriftConfig, StagHuntConfig
-from irmarl.export import (OnnxPolicy, TorchScriptPolicy, check_parity, export_onnx, export_torchscript,
+from irmarl.training import checkpoint as checkpoint
+from irmarl.games.config import SnowdriftConfig, StagHuntConfig
+from irmarl.deploy.export import (OnnxPolicy, TorchScriptPolicy, check_parity, export_onnx, export_torchscript,
                            record_observations)
 
 pytest.importorskip("onnxruntime")
@@ -21,7 +21,7 @@ SSH_LOCAL = StagHuntConfig(observation="local", view_radius=2, max_steps=10)
 
 
 def trainer_for(config, game, share=False, iterations=2):
-    from irmarl.ippo import Args, Trainer
+    from irmarl.training.ippo import Args, Trainer
 
     args = Args(game=game, num_envs=8, num_steps=25, num_minibatches=2, update_epochs=2, quiet=True,
                 total_steps=8 * 25 * iterations, share_parameters=share, seed=7)
@@ -35,7 +35,7 @@ def trainer_for(config, game, share=False, iterations=2):
 
 @pytest.mark.parametrize("config,game,share", [(SSG, "snowdrift", False), (SSH_LOCAL, "staghunt", True)])
 def test_exports_give_the_torch_actions(tmp_path, config, game, share):
-    from irmarl.evaluate import TrainedPolicy
+    from irmarl.training.evaluate import TrainedPolicy
 
     policy = TrainedPolicy(trainer_for(config, game, share).state_dict())
     observations = record_observations(policy, episodes=2, seed=1)
@@ -68,7 +68,7 @@ def test_cli_export_of_a_checkpoint(tmp_path, capsys):
 
 def test_exported_onnx_policy_drives_the_deployment_loop(tmp_path):
     from irmarl.deploy.e2e import deploy_sim
-    from irmarl.evaluate import TrainedPolicy
+    from irmarl.training.evaluate import TrainedPolicy
 
     config = SSG.replace(max_steps=4)
     policy = TrainedPolicy(trainer_for(config, "snowdrift").state_dict())

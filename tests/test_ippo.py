@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import torch
 
-from irmarl.config import ConfigError, SnowdriftConfig, StagHuntConfig
-from irmarl.ippo import Args, RobotAgents, Trainer, clip_grad_norm_per_robot, gini
-from irmarl.run_config import build_run_config, load_run_config
+from irmarl.games.config import ConfigError, SnowdriftConfig, StagHuntConfig
+from irmarl.training.ippo import Args, RobotAgents, Trainer, clip_grad_norm_per_robot, gini
+from irmarl.training.run_config import build_run_config, load_run_config
 from irmarl.resources import train_config
 
 TINY = dict(total_steps=800, num_envs=8, num_steps=25, num_minibatches=2, update_epochs=2, quiet=True)

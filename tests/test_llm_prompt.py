@@ -8,11 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from irmarl.config import ConfigError
-from irmarl.llm import prompt as P
-from irmarl.llm.cache import FILE_NAME, ResponseCache, cache_key
-from irmarl.llm.config import LLMConfig
-from irmarl.llm.parse import (ParseError, content_from_response, parse_generate, parse_robot_answer,
+from irmarl.games.config import ConfigError
+from irmarl.ir.llm import prompt as P
+from irmarl.ir.llm.cache import FILE_NAME, ResponseCache, cache_key
+from irmarl.ir.llm.config import LLMConfig
+from irmarl.ir.llm.parse import (ParseError, content_from_response, parse_generate, parse_robot_answer,
                               top_logprobs_from_response, yes_probability)
 
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from irmarl import resources
-from irmarl.config import SnowdriftConfig, StagHuntConfig
+from irmarl.games.config import SnowdriftConfig, StagHuntConfig
 from irmarl.physics.scene import build_scene, export_scene
 
 XML_FILES = sorted(p for sub in ("robots", "assets") for p in (resources.data_root() / sub).rglob("*.xml"))
@@ -61,7 +61,7 @@ def test_robot_has_home_keyframe() -> None:
 
 
 def test_robot_mass_and_actuators_match_spec() -> None:
-    from irmarl import constants as C
+    from irmarl.physics import constants as C
 
     model = mujoco.MjModel.from_xml_path(str(resources.robot_xml()))
     assert 0.8 < model.body_subtreemass[model.body("base").id] < 1.1

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 import irmarl
-from irmarl.config import SnowdriftConfig, StagHuntConfig
-from irmarl.obs import ObservationBuilder
+from irmarl.games.config import SnowdriftConfig, StagHuntConfig
+from irmarl.games.obs import ObservationBuilder
 
 
 def cells(*rc):

@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from irmarl.config import SnowdriftConfig
-from irmarl.grid import BatchedGridEnv
-from irmarl.physics.batched import BatchedPhysicsEnv
+from irmarl.games.config import SnowdriftConfig
+from irmarl.envs.grid import BatchedGridEnv
+from irmarl.envs.batched_physics import BatchedPhysicsEnv
 
 
 def run(env, actions):

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from irmarl import constants as C
-from irmarl.config import SnowdriftConfig, StagHuntConfig
-from irmarl.geometry import arena_half_extents, cell_to_xy
+from irmarl.physics import constants as C
+from irmarl.games.config import SnowdriftConfig, StagHuntConfig
+from irmarl.physics.geometry import arena_half_extents, cell_to_xy
 from irmarl.physics.world import PhysicsError, PhysicsWorld
 
 CONFIG = SnowdriftConfig(num_robots=2, num_piles=2, height=5, width=5)
@@ -137,7 +137,7 @@ def test_staghunt_world_runs_a_step() -> None:
 
 
 def test_benchmark_helper_reports_overhead() -> None:
-    from irmarl.physics.bench_util import time_drive_vs_bare
+    from irmarl.tools.bench_util import time_drive_vs_bare
 
     result = time_drive_vs_bare(CONFIG, ["pile", "pile"], n_steps=1, repeats=1)
     assert result["substeps_per_step"] == CONFIG.control_ticks * CONFIG.control_substeps

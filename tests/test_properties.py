@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import irmarl
-from irmarl.config import ConfigError, SnowdriftConfig, StagHuntConfig
+from irmarl.games.config import ConfigError, SnowdriftConfig, StagHuntConfig
 from irmarl.physics.randomize import RandomizationConfig
 
 # No example database: nothing is written into the work tree; CI runs are reproducible by seed.

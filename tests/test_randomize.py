@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import irmarl
-from irmarl import constants as C
-from irmarl.config import ConfigError, SnowdriftConfig
+from irmarl.physics import constants as C
+from irmarl.games.config import ConfigError, SnowdriftConfig
 from irmarl.physics.randomize import ModelRandomizer, RandomizationConfig
 from irmarl.physics.world import PhysicsWorld
 
@@ -157,8 +157,8 @@ def test_env_randomization_is_seeded_and_off_by_default():
 
 
 def test_evaluate_reports_tracking_with_and_without_randomization():
-    from irmarl.evaluate import RandomPolicy, evaluate_randomized
-    from irmarl.ippo import Args
+    from irmarl.training.evaluate import RandomPolicy, evaluate_randomized
+    from irmarl.training.ippo import Args
 
     rows = evaluate_randomized(RandomPolicy(2), CONFIG, Args(game="snowdrift"), episodes=1, seed=0)
     for key in ("nominal", "randomized"):

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from irmarl.config import SnowdriftConfig
-from irmarl.geometry import cell_to_xy
+from irmarl.games.config import SnowdriftConfig
+from irmarl.physics.geometry import cell_to_xy
 from irmarl.physics.world import PhysicsWorld
-from irmarl.render import TopDownRenderer
+from irmarl.physics.render import TopDownRenderer
 
 CONFIG = SnowdriftConfig(num_robots=1, num_piles=1, height=4, width=4)
 HEIGHT, WIDTH = 120, 160

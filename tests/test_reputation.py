@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from irmarl.reputation import Interactions, initial_reputations, make_norm, rescale_rewards
+from irmarl.ir import Interactions, initial_reputations, make_norm, rescale_rewards
 
 R = np.array([[6.0, 2.0, 6.0, 0.0]])
 

@@ -14,10 +14,10 @@ pytest.importorskip("datafusion")  # the reader needs rerun-sdk[catalog]
 
 import irmarl  # noqa: E402
 from irmarl.cli import main as cli  # noqa: E402
-from irmarl.config import make_config  # noqa: E402
-from irmarl.constants import ACTION_DELTAS  # noqa: E402
-from irmarl.evaluate import RandomPolicy, run_episodes  # noqa: E402
-from irmarl.ippo import Args  # noqa: E402
+from irmarl.games.config import make_config  # noqa: E402
+from irmarl.games.constants import ACTION_DELTAS  # noqa: E402
+from irmarl.training.evaluate import RandomPolicy, run_episodes  # noqa: E402
+from irmarl.training.ippo import Args  # noqa: E402
 from irmarl.viz.rerun_log import RerunRecorder  # noqa: E402
 
 CONFIG = make_config("ssg", num_robots=2, num_piles=2, height=4, width=4, max_steps=6)
@@ -167,8 +167,8 @@ def test_record_cli_writes_a_laid_out_recording(tmp_path, capsys):
 
 def test_train_with_rerun_save_writes_an_iteration_timeline(tmp_path):
     from irmarl.resources import train_config
-    from irmarl.run_config import load_run_config
-    from irmarl.runs import train
+    from irmarl.training.run_config import load_run_config
+    from irmarl.training.runs import train
 
     args, env = load_run_config(train_config("ssg_irppo"), [
         "--num_envs", "4", "--num_steps", "10", "--num_minibatches", "2", "--update_epochs", "1",

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from irmarl.config import SnowdriftConfig, StagHuntConfig
-from irmarl.constants import EAST, NORTH, SOUTH, STAY, WEST
-from irmarl.rules import GameState, SnowdriftGame, StagHuntGame, check_actions, move_robots
+from irmarl.games.config import SnowdriftConfig, StagHuntConfig
+from irmarl.games.constants import EAST, NORTH, SOUTH, STAY, WEST
+from irmarl.games.rules import GameState, SnowdriftGame, StagHuntGame, check_actions, move_robots
 
 
 def state(robots, items, max_alive=None):

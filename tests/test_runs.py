@@ -10,11 +10,11 @@ import time
 import pytest
 
 from irmarl.cli import main as cli
-from irmarl.config import ConfigError
-from irmarl.evaluate import RandomPolicy, TrainedPolicy, evaluate
-from irmarl.run_config import load_run_config
+from irmarl.games.config import ConfigError
+from irmarl.training.evaluate import RandomPolicy, TrainedPolicy, evaluate
+from irmarl.training.run_config import load_run_config
 from irmarl.resources import train_config
-from irmarl.runs import load_checkpoint, read_metrics, train
+from irmarl.training.runs import load_checkpoint, read_metrics, train
 
 SMALL = ["--num_envs", "8", "--num_steps", "25", "--num_minibatches", "2", "--update_epochs", "2",
          "--env.max_steps", "25", "--quiet", "true"]
@@ -104,7 +104,7 @@ def test_ir_clears_clearly_more_than_ippo(tmp_path):
 
 
 def test_checkpoint_header_checksum_and_format(tmp_path):
-    from irmarl import checkpoint
+    from irmarl.training import checkpoint as checkpoint
 
     path = tmp_path / "c.pt"
     checkpoint.save({"x": 1}, path)
@@ -123,7 +123,7 @@ def test_checkpoint_header_checksum_and_format(tmp_path):
 
 
 def test_train_job_resumes_an_attempt_that_died_before_its_first_checkpoint(tmp_path):
-    from irmarl.runs import train_job
+    from irmarl.training.runs import train_job
 
     argv = [*SMALL, "--runs_dir", str(tmp_path), "--total_steps", "400"]
     out = train_job(train_config("ssg_irppo"), argv)

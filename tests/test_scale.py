@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 import irmarl
-from irmarl.config import StagHuntConfig
-from irmarl.grid import BatchedGridEnv
-from irmarl.scale import scaled_fields
+from irmarl.games.config import StagHuntConfig
+from irmarl.envs.grid import BatchedGridEnv
+from irmarl.experiments.scale import scaled_fields
 
 
 @pytest.mark.parametrize("game", ["ssg", "ssh"])

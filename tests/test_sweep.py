@@ -4,9 +4,9 @@ import csv
 
 import pytest
 
-from irmarl.config import ConfigError
-from irmarl.runs import read_metrics
-from irmarl.sweep import load_sweep, run_sweep
+from irmarl.games.config import ConfigError
+from irmarl.training.runs import read_metrics
+from irmarl.experiments.sweep import load_sweep, run_sweep
 
 TINY = """
 name = "tiny"

@@ -5,7 +5,7 @@ Pieces, each usable on its own:
 - :mod:`irmarl.deploy.messages`: ``geometry_msgs``-shaped dataclasses (:class:`Twist`,
   :class:`Vector3`, :class:`Pose2D`) and the JSON wire format (seq numbers, stamps).
 - :mod:`irmarl.deploy.runtime`: :class:`GridRuntime` (poses -> cells -> observations ->
-  policy -> :func:`irmarl.rules.move_robots` targets -> :func:`irmarl.physics.controller.pursuit`
+  policy -> :func:`irmarl.games.rules.move_robots` targets -> :func:`irmarl.physics.controller.pursuit`
   -> Twist per robot, every control tick) and :class:`DeploymentLoop` (runtime + transport,
   lockstep or fixed rate).
 - :mod:`irmarl.deploy.transport`: the transport-neutral :class:`Transport` and
@@ -34,9 +34,9 @@ Wrapping it in a ROS 2 node (rclpy), one node for the team::
 
     # to_report(i, odom): PoseReport(i, seq=a per-robot counter, stamp=header.stamp in s,
     #   Pose2D(p.position.x, p.position.y, yaw_from_quat([q.w, q.x, q.y, q.z]))), with the
-    #   odometry frame aligned to the arena frame of irmarl.geometry (origin at the arena centre).
+    #   odometry frame aligned to the arena frame of irmarl.physics.geometry (origin at the arena centre).
 
-    runtime = GridRuntime(OnnxPolicy("policy.onnx"), config, item_cells)   # irmarl.export
+    runtime = GridRuntime(OnnxPolicy("policy.onnx"), config, item_cells)   # irmarl.deploy.export
     loop = DeploymentLoop(runtime, RosTransport(node, n), rate_hz=20.0)    # 1 / (timestep * substeps)
     # run loop.run() in a thread next to rclpy.spin(node), or call runtime.command(poses) from a
     # 20 Hz node.create_timer callback and publish the twists directly.

@@ -17,17 +17,17 @@ import time
 
 import numpy as np
 
-from irmarl.config import WorldConfig
+from irmarl.games.config import WorldConfig
 from irmarl.deploy.runtime import DeploymentLoop, EpisodeLog, GridRuntime
 from irmarl.deploy.sim_robot import SimRobotServer
 from irmarl.deploy.transport import UdpTransport
-from irmarl.rules import make_game
+from irmarl.games.rules import make_game
 
 
 def run_env_episode(policy, config: WorldConfig, seed: int, greedy: bool = True, policy_seed: int = 0,
                     randomization=None) -> tuple[EpisodeLog, np.ndarray]:
     """The policy directly in the physics env; returns its log and the final true poses."""
-    from irmarl.env import IRMarlEnv
+    from irmarl.envs.parallel_env import IRMarlEnv
 
     env = IRMarlEnv(config, backend="physics", randomization=randomization)
     obs, _ = env.reset(seed=seed)

@@ -3,11 +3,11 @@
 :class:`GridRuntime` is the pure logic (no I/O, no clock): every control tick
 it takes each robot's pose (x, y, yaw) and returns a :class:`Twist` per robot.
 At the start of each control period (``config.control_ticks`` ticks) it maps
-the poses to cells (:func:`irmarl.geometry.xy_to_cell`), scores the step with
+the poses to cells (:func:`irmarl.physics.geometry.xy_to_cell`), scores the step with
 the game's rules (so it tracks which items are left and the returns), builds
-the observations (:class:`irmarl.obs.ObservationBuilder`, with the current
+the observations (:class:`irmarl.games.obs.ObservationBuilder`, with the current
 reputations when the policy reads them), asks the policy for the grid actions
-and turns them into target cells with :func:`irmarl.rules.move_robots`. Within
+and turns them into target cells with :func:`irmarl.games.rules.move_robots`. Within
 the period every tick drives each robot to its target cell centre with the same
 pursuit law as the physics backend (:func:`irmarl.physics.controller.pursuit`)
 and emits ``(linear.x, angular.z)``; wheel speeds are the base's business.
@@ -24,14 +24,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from irmarl.config import WorldConfig
-from irmarl.constants import ACTION_DELTAS, STAY
+from irmarl.games.config import WorldConfig
+from irmarl.games.constants import ACTION_DELTAS, STAY
 from irmarl.deploy.messages import PoseReport, Twist, TwistCommand
 from irmarl.deploy.transport import Transport
-from irmarl.geometry import cell_to_xy, xy_to_cell
-from irmarl.obs import ObservationBuilder
+from irmarl.physics.geometry import cell_to_xy, xy_to_cell
+from irmarl.games.obs import ObservationBuilder
 from irmarl.physics import controller
-from irmarl.rules import GameState, check_actions, make_game, move_robots
+from irmarl.games.rules import GameState, check_actions, make_game, move_robots
 
 
 class DeploymentTimeout(RuntimeError):
@@ -62,7 +62,7 @@ class EpisodeLog:
 
 class GridRuntime:
     """One team's grid policy, run from poses. ``policy(obs (N, D), rng, greedy) -> actions (N,)``
-    (the interface of :class:`irmarl.evaluate.TrainedPolicy`)."""
+    (the interface of :class:`irmarl.training.evaluate.TrainedPolicy`)."""
 
     def __init__(self, policy, config: WorldConfig, item_cells, *, greedy: bool = True, seed: int = 0,
                  reputations=None, gains: controller.PursuitGains = controller.DEFAULT_GAINS):

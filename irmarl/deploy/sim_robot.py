@@ -32,7 +32,7 @@ import time
 
 import numpy as np
 
-from irmarl.config import WorldConfig, make_config
+from irmarl.games.config import WorldConfig, make_config
 from irmarl.deploy.messages import MAX_DATAGRAM, Control, MessageError, Pose2D, PoseReport, TwistCommand, decode
 from irmarl.physics import controller
 
@@ -43,7 +43,7 @@ class SimRobotServer:
     def __init__(self, config: WorldConfig, seed: int, randomization=None, host: str = "127.0.0.1",
                  port: int = 0, realtime: bool = False, max_ticks: int = 100_000, idle_timeout: float = 5.0,
                  resend: float = 0.2, cmd_timeout: float = 0.5):
-        from irmarl.env import IRMarlEnv
+        from irmarl.envs.parallel_env import IRMarlEnv
 
         self.config = config
         self.env = IRMarlEnv(config, backend="physics", randomization=randomization)

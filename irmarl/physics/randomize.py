@@ -38,7 +38,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from irmarl.config import ConfigError, _check_float, _check_int
+from irmarl.games.config import ConfigError, _check_float, _check_int
 
 _SPREADS = {  # field -> highest allowed relative spread
     "friction": 0.9,

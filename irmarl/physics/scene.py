@@ -13,10 +13,10 @@ from typing import Sequence
 import numpy as np
 from dm_control import mjcf
 
-from irmarl import constants as C
+from irmarl.physics import constants as C
 from irmarl import resources
-from irmarl.config import WorldConfig
-from irmarl.geometry import arena_half_extents, cell_to_xy
+from irmarl.games.config import WorldConfig
+from irmarl.physics.geometry import arena_half_extents, cell_to_xy
 
 ITEM_ASSETS = {"pile": "snow_pile", "hare": "hare", "stag": "stag"}
 """Item kind -> asset file name under ``assets/``."""

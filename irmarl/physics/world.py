@@ -19,8 +19,8 @@ from typing import Sequence
 import mujoco
 import numpy as np
 
-from irmarl.config import WorldConfig
-from irmarl.geometry import cell_to_xy, xy_to_cell
+from irmarl.games.config import WorldConfig
+from irmarl.physics.geometry import cell_to_xy, xy_to_cell
 from irmarl.physics import controller
 from irmarl.physics.randomize import EpisodeParams, ModelRandomizer, RandomizationConfig
 from irmarl.physics.scene import build_scene, item_namespace, robot_namespace

@@ -56,7 +56,7 @@ from typing import Any, Mapping, Protocol, Sequence
 
 import numpy as np
 
-from irmarl.geometry import cell_to_xy
+from irmarl.physics.geometry import cell_to_xy
 from irmarl.physics.scene import ROBOT_COLOURS  # robot_i's lidar cap colour, reused for its series
 
 SINKS = ("save", "spawn", "connect", "memory")
@@ -77,7 +77,7 @@ def robot_rgba(index: int, lighten: float = 0.0) -> np.ndarray:
 # The interface
 # ---------------------------------------------------------------------------
 class EpisodeRecorder(Protocol):
-    """What episode drivers call. ``env`` is an :class:`irmarl.env.IRMarlEnv`."""
+    """What episode drivers call. ``env`` is an :class:`irmarl.envs.parallel_env.IRMarlEnv`."""
 
     def begin_episode(self, env, reputations, *, seed: int | None = None, frame=None) -> None: ...
 
@@ -388,7 +388,7 @@ class RerunRecorder:
         return world
 
     def _log_scene(self, env) -> None:
-        from irmarl.geometry import arena_half_extents
+        from irmarl.physics.geometry import arena_half_extents
 
         rr, rec = self._rr, self.rec
         cfg = env.config

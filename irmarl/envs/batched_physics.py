@@ -1,0 +1,154 @@
+"""B physics worlds stepped together, spread over worker processes (one per core).
+
+The same interface as :class:`irmarl.envs.grid.BatchedGridEnv`, so a trainer or an
+evaluation can use either: rules and observations run vectorized over all
+worlds in the calling process; each worker process owns a fixed slice of the
+MuJoCo worlds and runs their control periods. ``mujoco.mj_step`` holds the
+GIL (measured: two threads stepping two worlds ran 0.8x the speed of one), so
+threads cannot use both cores; processes can. Only the target and reached
+cells (a few hundred bytes) cross the pipes each step, never an MjData.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from typing import Sequence
+
+import numpy as np
+
+from irmarl.games.config import WorldConfig
+from irmarl.envs.grid import BatchedGridEnv, BatchStep
+from irmarl.physics.world import PhysicsError, PhysicsWorld
+from irmarl.games.rules import check_actions, move_robots
+
+
+class _Slice:
+    """Worlds ``index`` of the batch, simulated in this process."""
+
+    def __init__(self, config: WorldConfig, item_kinds: Sequence[str], index: np.ndarray):
+        self.index = index
+        self.worlds = [PhysicsWorld(config, item_kinds) for _ in index]
+
+    def handle(self, command: str, payload):
+        if command == "drive":  # payload: targets of this slice, (len, N, 2)
+            return np.stack([w.drive(t) for w, t in zip(self.worlds, payload)])
+        if command == "reset":  # payload: [(local index, robot cells, item cells, headings)]
+            for i, robots, items, headings in payload:
+                self.worlds[i].reset(robots, items, headings)
+            return None
+        if command == "hide":  # payload: [(local index, item)]
+            for i, k in payload:
+                self.worlds[i].hide_item(int(k))
+            return None
+        if command == "cells":
+            return np.stack([w.cells() for w in self.worlds])
+        raise ValueError(f"unknown command {command!r}")
+
+
+def _worker(conn, config: WorldConfig, item_kinds: Sequence[str], index: np.ndarray) -> None:
+    part = _Slice(config, item_kinds, index)
+    while True:
+        command, payload = conn.recv()
+        if command == "close":
+            conn.close()
+            return
+        try:
+            conn.send(("ok", part.handle(command, payload)))
+        except PhysicsError as err:
+            conn.send(("physics_error", str(err)))
+        except Exception as err:  # reported to the caller, which raises it
+            conn.send(("error", f"{type(err).__name__}: {err}"))
+
+
+class BatchedPhysicsEnv(BatchedGridEnv):
+    """``num_envs`` MuJoCo worlds with auto-reset; ``workers`` > 1 runs them in that many processes."""
+
+    def __init__(self, config: WorldConfig, num_envs: int, seed: int = 0, workers: int = 2):
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise ValueError(f"workers: must be an integer >= 1, got {workers!r}")
+        super().__init__(config, num_envs, seed)
+        self.workers = min(workers, num_envs)
+        self.heading_rng = np.random.default_rng([seed, 1])
+        self._slices = [s for s in np.array_split(np.arange(num_envs), self.workers) if len(s)]
+        # world b lives in slice _slice_of[b] at position _local_of[b]
+        self._slice_of = np.concatenate([np.full(len(s), k) for k, s in enumerate(self._slices)])
+        self._local_of = np.concatenate([np.arange(len(s)) for s in self._slices])
+        self._local: _Slice | None = None
+        self._conns, self._procs = [], []
+        if self.workers == 1:
+            self._local = _Slice(config, self.game.item_kinds, self._slices[0])
+        else:
+            ctx = mp.get_context("spawn")
+            for index in self._slices:
+                parent, child = ctx.Pipe()
+                proc = ctx.Process(target=_worker, args=(child, config, self.game.item_kinds, index), daemon=True)
+                proc.start()
+                self._conns.append(parent)
+                self._procs.append(proc)
+        self._reset_worlds(np.arange(num_envs))
+
+    # --- talking to the slices ------------------------------------------------------
+    def _broadcast(self, per_slice: list) -> list:
+        """Send one (command, payload) per slice, then collect every answer (slices run in parallel)."""
+        if self._local is not None:
+            return [self._local.handle(*per_slice[0])]
+        for conn, message in zip(self._conns, per_slice):
+            conn.send(message)
+        answers, failure = [], None
+        for conn in self._conns:
+            status, value = conn.recv()
+            if status != "ok" and failure is None:
+                failure = (status, value)
+            answers.append(value)
+        if failure is not None:
+            raise (PhysicsError if failure[0] == "physics_error" else RuntimeError)(failure[1])
+        return answers
+
+    def _reset_worlds(self, idx: np.ndarray) -> None:
+        jobs = [[] for _ in self._slices]
+        for b in idx:
+            headings = self.heading_rng.uniform(-np.pi, np.pi, self.num_robots)
+            jobs[self._slice_of[b]].append((self._local_of[b], self.state.robot_cells[b],
+                                            self.state.item_cells[b], headings))
+        if any(jobs):
+            self._broadcast([("reset", j) for j in jobs])
+
+    def world_cells(self) -> np.ndarray:
+        """(B, N, 2) cells read from every world's real robot poses."""
+        return np.concatenate(self._broadcast([("cells", None) for _ in self._slices]))
+
+    # --- the env ----------------------------------------------------------------------
+    def reset(self) -> np.ndarray:
+        obs = super().reset()
+        self._reset_worlds(np.arange(self.num_envs))
+        return obs
+
+    def step(self, actions: np.ndarray) -> BatchStep:
+        actions = check_actions(actions, (self.num_envs, self.num_robots))
+        cfg = self.config
+        targets = move_robots(self.state.robot_cells, actions, cfg.height, cfg.width)
+        reached = np.concatenate(self._broadcast([("drive", targets[index]) for index in self._slices]))
+        outcome = self.game.resolve(self.state, reached)
+        hides = [[] for _ in self._slices]
+        for b, k in zip(*np.nonzero(outcome.items_taken)):
+            hides[self._slice_of[b]].append((self._local_of[b], int(k)))
+        done = outcome.terminated | outcome.truncated
+        if any(hides):
+            self._broadcast([("hide", h) for h in hides])
+        self.game.reset_where(self.state, done, self.rng)
+        self._reset_worlds(np.flatnonzero(done))
+        return BatchStep(obs=self.observe(), outcome=outcome, done=done)
+
+    def close(self) -> None:
+        for conn, proc in zip(self._conns, self._procs):
+            try:
+                conn.send(("close", None))
+            except (BrokenPipeError, OSError):
+                pass
+            proc.join(timeout=5)
+            if proc.is_alive():
+                proc.terminate()
+        self._conns, self._procs = [], []
+
+    def __del__(self):
+        self.close()

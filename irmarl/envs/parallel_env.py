@@ -1,0 +1,199 @@
+"""PettingZoo parallel env over either backend.
+
+| Import             | `irmarl.make_env("snowdrift" or "staghunt", backend="grid" or "physics")` |
+|--------------------|-----------------------------------------------------------------------------|
+| Actions            | Discrete(5): 0 stay, 1 north, 2 south, 3 east, 4 west (one cell; walls and other robots block) |
+| Parallel API       | Yes                                                                          |
+| Agents             | `robot_0 ... robot_{N-1}`                                                    |
+| Observation shape  | (D,) float32 in [-1, 1]; global: D = 2 + 2(N-1) + 3M + 1 + (N-1); local: C (2r+1)^2 + 3 (irmarl.games.obs) |
+| Rewards            | SSG: b to all per pile cleared, -c to the clearer; SSH: hare to its catcher, stag split among >= 2 hunters |
+| Termination        | every pile cleared / all prey caught                                         |
+| Truncation         | `max_steps` grid steps (a time limit is never reported as termination)       |
+| Infos              | per robot: this step's events (`cleared` or `hares`/`stags`), `reward_terms`, `cell` |
+| Render             | `render_mode="rgb_array"`: top-down MuJoCo frame on both backends            |
+
+The grid backend moves robots to their target cells directly. The physics
+backend drives TurtleBot3 Burgers there with wheel velocity commands and reads
+each robot's cell from its real pose after the control period. Both use the
+same rules object (irmarl.games.rules), so a policy runs on either unchanged.
+The env does no file I/O and knows nothing of training.
+
+``randomization`` (physics backend only; off by default) takes an
+:class:`irmarl.physics.randomize.RandomizationConfig`: each episode then draws
+its robots and floor from a generator seeded by ``reset(seed=...)``.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from irmarl.games.config import WorldConfig
+from irmarl.games.constants import NUM_ACTIONS
+from irmarl.games.obs import ObservationBuilder
+from irmarl.games.rules import check_actions, make_game, move_robots
+
+BACKENDS = ("grid", "physics")
+
+
+class IRMarlEnv(ParallelEnv):
+    metadata = {"name": "irmarl_v0", "render_modes": ["rgb_array"], "render_fps": 4,
+                "is_parallelizable": True}
+
+    def __init__(self, config: WorldConfig, backend: str = "grid", render_mode: str | None = None,
+                 randomization=None):
+        if backend not in BACKENDS:
+            raise ValueError(f"backend: must be one of {BACKENDS}, got {backend!r}")
+        if randomization is not None and backend != "physics":
+            raise ValueError("randomization: only the physics backend can be randomized")
+        self.randomization = randomization
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode: must be None or 'rgb_array', got {render_mode!r}")
+        self.config = config
+        self.backend = backend
+        self.render_mode = render_mode
+        self.game = make_game(config)
+        self.possible_agents = [f"robot_{i}" for i in range(config.num_robots)]
+        self.agents: list[str] = []
+        self._observe = ObservationBuilder(config, self.game.item_kinds)
+        dim = self._observe.size
+        self._obs_space = spaces.Box(-1.0, 1.0, shape=(dim,), dtype=np.float32)
+        self._act_space = spaces.Discrete(NUM_ACTIONS)
+        self.reputations = np.ones(config.num_robots, dtype=np.float32)
+        self._rng = np.random.default_rng()
+        self._heading_rng = np.random.default_rng()  # separate, so both backends lay out alike
+        self._rand_rng = np.random.default_rng()  # domain randomization draws (physics, if on)
+        self.state = None
+        self._world = None  # PhysicsWorld: simulated (physics) or drawn (grid)
+        self._renderer = None
+        if backend == "physics":
+            self._world = self._make_world()
+
+    # --- spaces (one object per agent, cached) ---------------------------------
+    @functools.lru_cache(maxsize=None)
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self._obs_space
+
+    @functools.lru_cache(maxsize=None)
+    def action_space(self, agent: str) -> spaces.Discrete:
+        return self._act_space
+
+    # --- physics access ---------------------------------------------------------
+    def _make_world(self):
+        from irmarl.physics.world import PhysicsWorld
+
+        return PhysicsWorld(self.config, self.game.item_kinds, self.randomization)
+
+    @property
+    def world(self):
+        """The :class:`PhysicsWorld` (physics backend only)."""
+        if self.backend != "physics":
+            raise AttributeError("world: only the physics backend simulates a MuJoCo world")
+        return self._world
+
+    @property
+    def model(self):
+        return self.world.model
+
+    @property
+    def data(self):
+        return self.world.data
+
+    def robot_poses(self) -> dict[str, np.ndarray]:
+        """World pose (x, y, yaw) of each robot (physics backend)."""
+        poses = self.world.poses()
+        return {a: poses[i].copy() for i, a in enumerate(self.possible_agents)}
+
+    def set_reputations(self, reputations) -> None:
+        """Reputations of all robots, shown to the others when ``observe_reputations`` is set."""
+        reputations = np.asarray(reputations, dtype=np.float32)
+        if reputations.shape != (self.config.num_robots,):
+            raise ValueError(f"reputations: expected shape ({self.config.num_robots},), "
+                             f"got {reputations.shape}")
+        if np.any((reputations < 0) | (reputations > 1)):
+            raise ValueError("reputations: values must be in [0, 1]")
+        self.reputations = reputations
+
+    # --- episode ------------------------------------------------------------------
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+            self._heading_rng = np.random.default_rng([seed, 1])
+            self._rand_rng = np.random.default_rng([seed, 2])
+        self.state = self.game.reset(self._rng, 1)
+        self.agents = list(self.possible_agents)
+        if self.backend == "physics":
+            headings = self._heading_rng.uniform(-np.pi, np.pi, self.config.num_robots)
+            if self.randomization is None:
+                self._world.reset(self.state.robot_cells[0], self.state.item_cells[0], headings)
+            else:
+                self._world.reset(self.state.robot_cells[0], self.state.item_cells[0], headings,
+                                  rng=self._rand_rng)
+        infos = {a: {"cell": tuple(int(v) for v in self.state.robot_cells[0, i])}
+                 for i, a in enumerate(self.agents)}
+        return self._observations(), infos
+
+    def step(self, actions: dict[str, Any]):
+        if not self.agents:
+            raise RuntimeError("step: the episode is over; call reset() first")
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(f"actions: missing an action for {missing}")
+        unknown = [a for a in actions if a not in self.possible_agents]
+        if unknown:
+            raise ValueError(f"actions: unknown agents {unknown}")
+        acts = check_actions(np.array([[actions[a] for a in self.agents]]), (1, len(self.agents)))
+        cfg = self.config
+        targets = move_robots(self.state.robot_cells, acts, cfg.height, cfg.width)
+        if self.backend == "physics":
+            targets = self._world.drive(targets[0])[None]
+        outcome = self.game.resolve(self.state, targets)
+        if self.backend == "physics":
+            for k in np.flatnonzero(outcome.items_taken[0]):
+                self._world.hide_item(int(k))
+        obs = self._observations()
+        rewards = {a: float(outcome.rewards[0, i]) for i, a in enumerate(self.agents)}
+        term, trunc = bool(outcome.terminated[0]), bool(outcome.truncated[0])
+        terminations = {a: term for a in self.agents}
+        truncations = {a: trunc for a in self.agents}
+        infos = {}
+        for i, a in enumerate(self.agents):
+            info = {name: int(v[0, i]) for name, v in outcome.events.items()}
+            info["reward_terms"] = {name: float(v[0, i]) for name, v in outcome.reward_terms.items()}
+            info["cell"] = tuple(int(v) for v in self.state.robot_cells[0, i])
+            infos[a] = info
+        if term or trunc:
+            self.agents = []
+        return obs, rewards, terminations, truncations, infos
+
+    def _observations(self) -> dict[str, np.ndarray]:
+        s = self.state
+        obs = self._observe(s.robot_cells, s.item_cells, s.item_alive, s.steps, self.reputations[None])[0]
+        return {a: obs[i] for i, a in enumerate(self.possible_agents) if a in self.agents}
+
+    # --- rendering --------------------------------------------------------------------
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            return None
+        if self.state is None:
+            raise RuntimeError("render: call reset() first")
+        from irmarl.physics.render import TopDownRenderer
+
+        if self._world is None:
+            self._world = self._make_world()
+        if self.backend == "grid":  # draw the grid state with the same MJCF scene
+            self._world.reset(self.state.robot_cells[0], self.state.item_cells[0])
+            for k in np.flatnonzero(~self.state.item_alive[0]):
+                self._world.hide_item(int(k))
+        if self._renderer is None:
+            self._renderer = TopDownRenderer(self._world)
+        return self._renderer.render()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

@@ -1,0 +1,146 @@
+"""Many robots: how step cost and training throughput grow with N, and IPPO vs IR-PPO as N grows.
+
+    python -m irmarl.experiments.scale bench                 # table of costs for N = 4 ... 64
+    python -m irmarl.experiments.scale experiment --total_steps 1000000 --seeds 1
+
+Worlds grow with the team so the density stays that of the paper's setting
+(4 robots, 5 piles, 8 x 8): side = 4 sqrt(N) cells, K = 5N/4 piles. Robots
+see a local 7 x 7 window (observation = "local"), so the policy input does not
+grow with N.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from irmarl.games.config import SnowdriftConfig
+from irmarl.envs.grid import BatchedGridEnv
+
+
+def scaled_fields(n: int) -> dict[str, object]:
+    """Env fields for N robots at the paper's density."""
+    side = math.ceil(4 * math.sqrt(n))
+    return {"num_robots": n, "height": side, "width": side, "num_piles": math.ceil(5 * n / 4),
+            "observation": "local", "view_radius": 3}
+
+
+def _overrides(n: int) -> list[str]:
+    return [tok for k, v in scaled_fields(n).items() for tok in (f"--env.{k}", str(v))]
+
+
+def bench(ns: tuple[int, ...] = (4, 8, 16, 32, 64), physics_up_to: int = 16) -> list[dict]:
+    """Grid agent-steps/s (B = 64), trainer env steps/s and physics ms per grid step for each N."""
+    from irmarl.training.ippo import Args, Trainer
+    from irmarl.envs.batched_physics import BatchedPhysicsEnv
+
+    rows = []
+    for n in ns:
+        cfg = SnowdriftConfig(benefit=1.0, cost=1.5, observe_reputations=True, **scaled_fields(n))
+        env = BatchedGridEnv(cfg, 64)
+        rng = np.random.default_rng(0)
+        actions = rng.integers(0, 5, (60, 64, n))
+        env.step(actions[0])
+        start = time.perf_counter()
+        for a in actions:
+            env.step(a)
+        grid_rate = len(actions) * 64 * n / (time.perf_counter() - start)
+        trainer = Trainer(Args(total_steps=64 * 50 * 3, quiet=True, learning_rate=1e-3), cfg)
+        trainer.iterate()
+        start = time.perf_counter()
+        trainer.iterate()
+        train_rate = trainer.batch_size / (time.perf_counter() - start)
+        row = {"N": n, "grid": f"{cfg.height}x{cfg.width}", "piles": cfg.num_piles, "obs_dim": env.obs_dim,
+               "grid_agent_steps_per_s": grid_rate, "train_env_steps_per_s": train_rate,
+               "train_agent_steps_per_s": train_rate * n}
+        if n <= physics_up_to:
+            phys = BatchedPhysicsEnv(cfg, 2, workers=2)
+            phys.step(rng.integers(0, 5, (2, n)))
+            start = time.perf_counter()
+            for _ in range(5):
+                phys.step(rng.integers(0, 5, (2, n)))
+            row["physics_ms_per_grid_step"] = (time.perf_counter() - start) / 10 * 1e3
+            phys.close()
+        rows.append(row)
+    return rows
+
+
+def print_bench(rows: list[dict]) -> None:
+    print("| N | grid | piles | obs dim | grid agent-steps/s (B=64) | trainer env-steps/s | "
+          "trainer agent-steps/s | physics ms / grid step (2 worlds, 2 processes) |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for r in rows:
+        phys = f"{r['physics_ms_per_grid_step']:.1f}" if "physics_ms_per_grid_step" in r else "-"
+        print(f"| {r['N']} | {r['grid']} | {r['piles']} | {r['obs_dim']} | {r['grid_agent_steps_per_s']:,.0f} | "
+              f"{r['train_env_steps_per_s']:,.0f} | {r['train_agent_steps_per_s']:,.0f} | {phys} |")
+
+
+def experiment(out: str = "runs/scale", ns: tuple[int, ...] = (4, 8, 16, 32), seeds: int = 1,
+               total_steps: int = 1_000_000, workers: int = 2) -> dict:
+    """Final fraction of piles cleared by IPPO and IR-PPO for each team size; writes scale.png."""
+    from irmarl.experiments.reproduce import final_value, run_jobs
+    from irmarl.resources import train_config
+
+    out_dir = Path(out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    jobs, keys = [], []
+    for n in sorted(ns, reverse=True):  # longest first keeps both workers busy
+        for label, config in (("IPPO", "ssg_ippo"), ("IR-PPO", "ssg_irppo")):
+            for seed in range(1, seeds + 1):
+                jobs.append((str(train_config(config)), ["--runs_dir", str(out_dir / f"n{n}"), "--seed", str(seed),
+                                                         "--quiet", "true", "--total_steps", str(total_steps),
+                                                         *_overrides(n)]))
+                keys.append((n, label))
+    start = time.perf_counter()
+    runs = run_jobs(jobs, workers)
+    table: dict[str, dict[str, list[float]]] = {}
+    for (n, label), run in zip(keys, runs):
+        table.setdefault(str(n), {}).setdefault(label, []).append(final_value(run, "taken_fraction"))
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    xs = sorted(ns)
+    for label in ("IPPO", "IR-PPO"):
+        ax.errorbar(xs, [np.mean(table[str(n)][label]) for n in xs], yerr=[np.std(table[str(n)][label]) for n in xs],
+                    marker="o", capsize=3, label=label)
+    ax.set_xscale("log", base=2)
+    ax.set_xticks(xs, [str(n) for n in xs])
+    ax.set_xlabel("robots N (world side 4 sqrt(N), 5N/4 piles)")
+    ax.set_ylabel("final fraction of piles cleared")
+    ax.set_ylim(0, 1.05)
+    ax.set_title(f"SSG scaling, {total_steps:.0e} env steps, {seeds} seed(s)")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out_dir / "scale.png", dpi=110)
+    plt.close(fig)
+    summary = {"total_steps": total_steps, "seeds": seeds, "table": table, "wall_time_s": time.perf_counter() - start}
+    (out_dir / "scale_summary.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m irmarl.experiments.scale")
+    parser.add_argument("what", choices=("bench", "experiment"))
+    parser.add_argument("--ns", type=int, nargs="+", default=None)
+    parser.add_argument("--seeds", type=int, default=1)
+    parser.add_argument("--total_steps", type=int, default=1_000_000)
+    parser.add_argument("--out", default="runs/scale")
+    a = parser.parse_args(argv)
+    if a.what == "bench":
+        print_bench(bench(tuple(a.ns or (4, 8, 16, 32, 64))))
+    else:
+        print(json.dumps(experiment(a.out, tuple(a.ns or (4, 8, 16, 32)), a.seeds, a.total_steps), indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

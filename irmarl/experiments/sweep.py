@@ -1,0 +1,190 @@
+"""Sweeps of configs x seeds on Ray: locally on this machine's cores, or unchanged on a cluster.
+
+A sweep file (TOML)::
+
+    name = "fig2"
+    configs = ["ssg_ippo", "ssg_irppo"]   # names in train/ or paths
+    seeds = [1, 2, 3, 4, 5]
+    runs_dir = "runs/sweeps"
+    max_retries = 2                       # per trial, on any error
+    [overrides]                           # applied to every trial
+    total_steps = 3000000
+    [grid]                                # cartesian product, one trial per combination
+    "env.cost" = [1.5, 2.0]
+
+Each trial is one ``irmarl train`` run writing the usual run directory
+(<runs_dir>/<sweep>/<config>[-<grid point>]/seed<N>/). A retried trial resumes
+from its last checkpoint. Failed trials are listed in the summary with their
+error, never dropped. ``summary.csv`` and ``summary.png`` aggregate the results.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import math
+import time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from irmarl.games.config import ConfigError
+
+
+@dataclass
+class Trial:
+    config: str
+    seed: int
+    overrides: dict[str, str] = field(default_factory=dict)
+    label: str = ""
+
+    def argv(self, runs_dir: str) -> list[str]:
+        out = ["--runs_dir", runs_dir, "--name", self.label, "--seed", str(self.seed), "--quiet", "true"]
+        for key, value in self.overrides.items():
+            out += [f"--{key}", str(value)]
+        return out
+
+
+@dataclass
+class Sweep:
+    name: str
+    trials: list[Trial]
+    runs_dir: str
+    max_retries: int
+
+
+def load_sweep(path: str | Path) -> Sweep:
+    """Parse and validate a sweep file; every trial's config is resolved before anything runs."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError("sweep", f"no such file: {path}")
+    data = tomllib.loads(path.read_text())
+    known = {"name", "configs", "seeds", "runs_dir", "max_retries", "overrides", "grid"}
+    for key in data:
+        if key not in known:
+            raise ConfigError(key, f"unknown sweep key; known: {sorted(known)}")
+    configs, seeds = data.get("configs"), data.get("seeds", [1])
+    if not configs or not isinstance(configs, list):
+        raise ConfigError("configs", "must be a non-empty list of config names or paths")
+    if not seeds or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds):
+        raise ConfigError("seeds", f"must be a non-empty list of integers, got {seeds!r}")
+    max_retries = data.get("max_retries", 2)
+    if not isinstance(max_retries, int) or max_retries < 0:
+        raise ConfigError("max_retries", f"must be an integer >= 0, got {max_retries!r}")
+    base = {k: str(v) for k, v in data.get("overrides", {}).items()}
+    grid = data.get("grid", {})
+    for key, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise ConfigError(f"grid.{key}", "must be a non-empty list of values")
+    points = [dict(zip(grid, combo)) for combo in itertools.product(*grid.values())] or [{}]
+    from irmarl.resources import train_config
+    from irmarl.training.run_config import load_run_config
+
+    trials = []
+    for config in configs:
+        try:
+            config_path = str(train_config(config))
+        except FileNotFoundError as err:
+            raise ConfigError("configs", str(err)) from None
+        for point in points:
+            overrides = {**base, **{k: str(v) for k, v in point.items()}}
+            suffix = "-".join(f"{k.split('.')[-1]}{v}" for k, v in point.items())
+            label = Path(config_path).stem + (f"-{suffix}" if suffix else "")
+            for seed in seeds:
+                trial = Trial(config_path, seed, overrides, label)
+                load_run_config(config_path, trial.argv("runs"))  # fail now, not on a worker
+                trials.append(trial)
+    return Sweep(data.get("name", path.stem), trials, data.get("runs_dir", "runs/sweeps"), max_retries)
+
+
+def _run_trial(config: str, argv: list[str]) -> dict:
+    """One training run (on a Ray worker): resumes an earlier attempt, returns its final metrics."""
+    from irmarl.experiments.reproduce import final_value
+    from irmarl.training.runs import METRICS, read_metrics, train_job
+
+    start = time.perf_counter()
+    out = train_job(config, argv)
+    rows = read_metrics(out / METRICS)
+    return {"run_dir": str(out), "final_return": final_value(out), "final_taken_fraction":
+            final_value(out, "taken_fraction"), "env_steps": rows[-1]["global_step"],
+            "wall_time_s": time.perf_counter() - start}
+
+
+def run_sweep(sweep: Sweep, address: str | None = None, num_cpus: int | None = None) -> list[dict]:
+    """Run every trial on Ray; returns one result row per trial (failed ones included)."""
+    import ray
+
+    started_here = not ray.is_initialized()
+    if started_here:
+        if address:
+            ray.init(address=address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=sweep.max_retries, retry_exceptions=True)(_run_trial)
+        runs_dir = str(Path(sweep.runs_dir) / sweep.name)
+        futures = [remote.remote(t.config, t.argv(runs_dir)) for t in sweep.trials]
+        rows = []
+        for trial, future in zip(sweep.trials, futures):
+            row = {"label": trial.label, "config": Path(trial.config).stem, "seed": trial.seed,
+                   "overrides": " ".join(f"{k}={v}" for k, v in trial.overrides.items())}
+            try:
+                row.update(ray.get(future), status="ok", error="")
+            except Exception as err:  # reported, not dropped
+                row.update(status="failed", error=f"{type(err).__name__}: {str(err).splitlines()[-1][:300]}")
+            rows.append(row)
+    finally:
+        if started_here:
+            ray.shutdown()
+    out_dir = Path(sweep.runs_dir) / sweep.name
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_summary(rows, out_dir)
+    return rows
+
+
+def write_summary(rows: list[dict], out_dir: Path) -> None:
+    """summary.csv (one row per trial) and summary.png (final return per label, mean +- std)."""
+    columns = ["label", "config", "seed", "overrides", "status", "final_return", "final_taken_fraction",
+               "env_steps", "wall_time_s", "run_dir", "error"]
+    with open(out_dir / "summary.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=columns, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = sorted({r["label"] for r in rows})
+    fig, ax = plt.subplots(figsize=(max(4, 1.4 * len(labels)), 3.5))
+    for i, label in enumerate(labels):
+        ok = [r["final_return"] for r in rows if r["label"] == label and r["status"] == "ok"]
+        failed = sum(r["label"] == label and r["status"] != "ok" for r in rows)
+        if ok:
+            ax.bar(i, np.mean(ok), yerr=np.std(ok), capsize=4)
+        ax.text(i, 0, f"n={len(ok)}" + (f"\n{failed} failed" if failed else ""), ha="center", va="bottom")
+    ax.set_xticks(range(len(labels)), labels, rotation=20, ha="right")
+    ax.set_ylabel("final mean return per robot")
+    fig.tight_layout()
+    fig.savefig(out_dir / "summary.png", dpi=100)
+    plt.close(fig)
+
+
+def main(argv: list[str]) -> int:
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="irmarl sweep", description="Run a configs x seeds sweep on Ray.")
+    parser.add_argument("sweep", help="a sweep TOML file")
+    parser.add_argument("--address", default=None, help="an existing Ray cluster (default: start one locally)")
+    parser.add_argument("--num_cpus", type=int, default=None, help="local Ray CPUs (default: all cores)")
+    a = parser.parse_args(argv)
+    sweep = load_sweep(a.sweep)
+    rows = run_sweep(sweep, a.address, a.num_cpus)
+    failed = [r for r in rows if r["status"] != "ok"]
+    for r in rows:
+        ret = r.get("final_return", math.nan)
+        print(f"{r['label']:<30} seed {r['seed']:<3} {r['status']:<7} return {ret:.3f} {r['error']}")
+    print(f"{len(rows) - len(failed)}/{len(rows)} trials ok; summary in {Path(sweep.runs_dir) / sweep.name}")
+    return 1 if failed else 0

@@ -1,0 +1,131 @@
+"""Per-robot observation vectors, the same on both backends (float32 in [-1, 1]).
+
+``observation = "global"`` (default), for N robots and M items:
+
+| slice                | size      | content                                                  |
+|----------------------|-----------|----------------------------------------------------------|
+| own cell             | 2         | (row, col) scaled to [-1, 1]                             |
+| others               | 2 (N - 1) | (d_row, d_col) / (H - 1, W - 1) of robots i+1, i+2, ... (mod N) |
+| items                | 3 M       | (d_row, d_col) scaled as above and 1 while alive; zeros once taken |
+| time left            | 1         | 1 - steps / max_steps                                    |
+| others' reputations  | N - 1     | reputation of robots i+1, i+2, ... in [0, 1]; zeros unless observe_reputations |
+
+Items are piles (SSG), or hares then stags (SSH), in a fixed order so a
+policy knows an item's kind from its slot. Ordering the others relative to i
+lets one architecture serve every robot.
+
+``observation = "local"``: an egocentric window of (2 r + 1)^2 cells
+(r = ``view_radius``) whose size does not depend on N or the grid, for large
+teams. Channels, each a (2 r + 1)^2 block, row-major from the north-west:
+outside the grid (1 = wall), other robots, their reputations (zeros unless
+observe_reputations), then one channel per item kind (pile; or hare, stag).
+Then own (row, col) scaled to [-1, 1] and time left: C (2 r + 1)^2 + 3 values.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from irmarl.games.config import WorldConfig
+
+
+def others_index(num_robots: int) -> np.ndarray:
+    """(N, N-1): row i lists robots i+1, i+2, ... modulo N."""
+    i = np.arange(num_robots)[:, None]
+    return (i + 1 + np.arange(num_robots - 1)[None, :]) % num_robots
+
+
+class ObservationBuilder:
+    """Builds (B, N, size) observations from batched cells; ``size`` is fixed per config."""
+
+    def __init__(self, config: WorldConfig, item_kinds: Sequence[str]):
+        self.config = config
+        self.kinds = sorted(set(item_kinds), key=list(item_kinds).index)
+        self.item_kind = np.array([self.kinds.index(k) for k in item_kinds], dtype=np.int64)
+        self.num_items = len(item_kinds)
+        n = config.num_robots
+        self.window = 2 * config.view_radius + 1
+        self.channels = 3 + len(self.kinds)
+        if config.observation == "global":
+            self.size = 2 + 2 * (n - 1) + 3 * self.num_items + 1 + (n - 1)
+        else:
+            self.size = self.channels * self.window ** 2 + 3
+        self._others = others_index(n)
+        self._scale = np.array([max(config.height - 1, 1), max(config.width - 1, 1)], dtype=np.float32)
+
+    def reputation_slice(self) -> slice:
+        """Where the others' reputations sit (global observations)."""
+        n = self.config.num_robots
+        return slice(self.size - (n - 1), self.size)
+
+    def __call__(self, robot_cells: np.ndarray, item_cells: np.ndarray, item_alive: np.ndarray,
+                 steps: np.ndarray, reputations: np.ndarray | None = None) -> np.ndarray:
+        if not self.config.observe_reputations:
+            reputations = None
+        if self.config.observation == "global":
+            return self._global(robot_cells, item_cells, item_alive, steps, reputations)
+        return self._local(robot_cells, item_cells, item_alive, steps, reputations)
+
+    def _own_and_time(self, robot_cells, steps):
+        b, n, _ = robot_cells.shape
+        own = 2.0 * robot_cells.astype(np.float32) / self._scale - 1.0
+        time_left = np.broadcast_to((1.0 - steps / self.config.max_steps).astype(np.float32)[:, None, None],
+                                    (b, n, 1))
+        return own, time_left
+
+    def _global(self, robot_cells, item_cells, item_alive, steps, reputations):
+        b, n, _ = robot_cells.shape
+        m = self.num_items
+        out = np.empty((b, n, self.size), dtype=np.float32)  # filled slice by slice, no concatenation
+        own = robot_cells.astype(np.float32)
+        inv_scale = 1.0 / self._scale
+        out[:, :, 0:2] = own * (2.0 * inv_scale) - 1.0
+        lo = 2
+        if n > 1:
+            rel = own[:, self._others, :] - own[:, :, None, :]  # (B, N, N-1, 2)
+            rel *= inv_scale
+            out[:, :, lo:lo + 2 * (n - 1)] = rel.reshape(b, n, -1)
+        lo += 2 * (n - 1)
+        if m:
+            items = out[:, :, lo:lo + 3 * m].reshape(b, n, m, 3)
+            alive = item_alive[:, None, :].astype(np.float32)
+            rel_items = item_cells[:, None, :, :].astype(np.float32) - own[:, :, None, :]
+            rel_items *= inv_scale * alive[..., None]
+            items[..., :2] = rel_items
+            items[..., 2] = alive
+            out[:, :, lo:lo + 3 * m] = items.reshape(b, n, 3 * m)
+        lo += 3 * m
+        out[:, :, lo] = (1.0 - steps / self.config.max_steps)[:, None]
+        if reputations is None:
+            out[:, :, lo + 1:] = 0.0
+        else:
+            out[:, :, lo + 1:] = np.asarray(reputations, dtype=np.float32).reshape(b, n)[:, self._others]
+        return out
+
+    def _local(self, robot_cells, item_cells, item_alive, steps, reputations):
+        cfg, r, k = self.config, self.config.view_radius, self.window
+        b, n, _ = robot_cells.shape
+        grid = np.zeros((b, self.channels, cfg.height + 2 * r, cfg.width + 2 * r), dtype=np.float32)
+        grid[:, 0] = 1.0
+        grid[:, 0, r:r + cfg.height, r:r + cfg.width] = 0.0
+        bi = np.broadcast_to(np.arange(b)[:, None], (b, n))
+        rows, cols = robot_cells[..., 0] + r, robot_cells[..., 1] + r
+        np.add.at(grid, (bi, 1, rows, cols), 1.0)
+        reps = np.zeros((b, n), np.float32) if reputations is None else \
+            np.asarray(reputations, np.float32).reshape(b, n)
+        np.add.at(grid, (bi, 2, rows, cols), reps)
+        if self.num_items:
+            eb, em = np.nonzero(item_alive)
+            cells = item_cells[eb, em]
+            np.add.at(grid, (eb, 3 + self.item_kind[em], cells[:, 0] + r, cells[:, 1] + r), 1.0)
+        offs = np.arange(k)
+        win_r = robot_cells[..., 0][:, :, None, None] + offs[None, None, :, None]  # (B, N, k, 1)
+        win_c = robot_cells[..., 1][:, :, None, None] + offs[None, None, None, :]  # (B, N, 1, k)
+        windows = grid[bi[:, :, None, None], :, win_r, win_c]  # (B, N, k, k, C)
+        windows = np.moveaxis(windows, -1, 2).copy()  # (B, N, C, k, k)
+        windows[:, :, 1, r, r] -= 1.0  # the robot itself is not an "other"
+        windows[:, :, 2, r, r] -= reps
+        own_scaled, time_left = self._own_and_time(robot_cells, steps)
+        return np.concatenate([windows.reshape(b, n, -1), own_scaled, time_left], axis=-1).astype(np.float32)

@@ -1,0 +1,317 @@
+"""The ``llm`` norm: a language model judges each robot's conduct; the threshold norm is the fallback.
+
+``norm(data)`` returns (E, N) reputations in [0, 1] like every norm in
+irmarl.ir.reputation. Per record (or per pooled k episodes) it builds a prompt
+(irmarl.ir.llm.prompt), asks the backend, validates the answer in Python
+(irmarl.ir.llm.parse), retries failures with exponential backoff, and, when the
+retries are spent, answers that record with ``ThresholdNorm`` and counts a
+fallback. After ``breaker_failures`` fallbacks in a row the model is skipped
+for ``breaker_cooldown`` evaluations, so a dead server costs training at most
+a few timeouts. Nothing the model does raises out of ``__call__``.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections import deque
+
+import numpy as np
+
+from irmarl.ir.llm import prompt as P
+from irmarl.ir.llm.backends import Backend, BackendError, EmbeddedBackend, OpenAIBackend
+from irmarl.ir.llm.cache import ResponseCache, cache_key
+from irmarl.ir.llm.config import LLMConfig
+from irmarl.ir.llm.parse import (ParseError, content_from_response, parse_generate, parse_robot_answer,
+                              top_logprobs_from_response, yes_probability)
+from irmarl.ir.norms import Interactions, ThresholdNorm
+
+log = logging.getLogger("irmarl.ir.llm")
+ERROR_KINDS = ("timeout", "http", "connection", "malformed", "invalid", "unavailable", "config", "other")
+TOP_LOGPROBS = 20  # the most OpenAI allows
+MAX_BACKOFF_S = 8.0
+
+
+def _p_yes(top) -> float:
+    return yes_probability([tuple(t) for t in top])
+
+
+class _Failed(Exception):
+    def __init__(self, kind: str, message: str):
+        self.kind = kind
+        super().__init__(message)
+
+
+def make_backend(cfg: LLMConfig) -> Backend:
+    """The backend a config names (not started: the embedded server starts on first use)."""
+    if cfg.backend == "openai":
+        return OpenAIBackend(cfg.base_url, cfg.model, cfg.api_key_env)
+    return EmbeddedBackend(cfg.model, cfg.threads, cfg.context, cfg.startup_timeout_s)
+
+
+class LLMNorm:
+    """Reputations from a language model; see the module docstring and docs/llm.md.
+
+    ``fallback_threshold`` is the norm's act threshold: the rule the prompt states (unless
+    ``cfg.norm_text`` replaces it) and the threshold of the fallback ``ThresholdNorm``.
+    """
+
+    def __init__(self, cfg: LLMConfig, fallback_threshold: float = 1.0, backend: Backend | None = None):
+        cfg.validate()
+        self.cfg = cfg
+        self.act_threshold = float(fallback_threshold)
+        self.fallback = ThresholdNorm(self.act_threshold)
+        self.backend = backend if backend is not None else make_backend(cfg)
+        self._owns_backend = backend is None  # close() stops only what this norm started
+        self.cache = ResponseCache(cfg.cache_dir if cfg.cache else "")
+        self.last_reasons: list[list[str]] = []  # per row of the last call, per robot
+        self.last_sources: list[str] = []  # per row: llm, cache, fallback, breaker, pending
+        self.last_scores = np.zeros((0, 0), np.float32)  # per row, per robot: score in [0, 1] before thresholding
+        self._counts = {"calls": 0, "cache_hits": 0, "retries": 0, "fallbacks": 0, "evaluations": 0,
+                        "model_evaluations": 0, "breaker_skips": 0, "pending": 0}
+        self._errors = {k: 0 for k in ERROR_KINDS}
+        self._latency_total = 0.0
+        self._latencies: deque[float] = deque(maxlen=10_000)
+        self._consecutive_fallbacks = 0
+        self._breaker_left = 0
+        self._pool: dict | None = None
+
+    def __repr__(self) -> str:
+        return f"LLMNorm(cfg={self.cfg!r}, act_threshold={self.act_threshold}, backend={self.backend!r})"
+
+    # --- public -----------------------------------------------------------------
+    def __call__(self, data: Interactions) -> np.ndarray:
+        coop = np.asarray(data.coop, np.float64)
+        e, n = coop.shape
+        previous = np.clip(np.asarray(data.previous, np.float64).reshape(e, n), 0.0, 1.0)
+        returns = np.asarray(data.returns, np.float64) if data.returns is not None else np.zeros_like(coop)
+        episodes = np.asarray(data.episodes, np.float64).reshape(e)
+        events = {k: np.asarray(v, np.float64) for k, v in data.events.items()}
+        if self.cfg.every_k_episodes == 0:
+            out = np.zeros((e, n), np.float32)
+            scores = np.zeros((e, n), np.float32)
+            reasons, sources = [], []
+            for i in range(e):
+                out[i], scores[i], r, s = self._evaluate(data.game, coop[i], {k: v[i] for k, v in events.items()},
+                                              returns[i], episodes[i], previous[i], data.extra)
+                reasons.append(r)
+                sources.append(s)
+            self.last_reasons, self.last_sources, self.last_scores = reasons, sources, scores
+            return out
+        return self._pooled(data, coop, events, returns, episodes, previous)
+
+    def stats(self) -> dict:
+        """Counters for the metrics log (flat numbers)."""
+        c = dict(self._counts)
+        calls = c["calls"]
+        lat = sorted(self._latencies)
+        out = {**c, "latency_total_s": self._latency_total,
+               "latency_mean_s": self._latency_total / calls if calls else 0.0,
+               "latency_p95_s": lat[min(len(lat) - 1, int(0.95 * len(lat)))] if lat else 0.0,
+               "fallback_rate": c["fallbacks"] / c["evaluations"] if c["evaluations"] else 0.0,
+               "warnings": c["fallbacks"], "cache_entries": len(self.cache)}
+        out.update({f"errors_{k}": v for k, v in self._errors.items()})
+        return out
+
+    @property
+    def reasons(self) -> list[str]:
+        """The last reasons per robot (of the last row judged)."""
+        return list(self.last_reasons[-1]) if self.last_reasons else []
+
+    def start(self) -> "LLMNorm":
+        """Start the embedded server now instead of on the first evaluation."""
+        if isinstance(self.backend, EmbeddedBackend):
+            self.backend.start()
+        return self
+
+    def close(self) -> None:
+        """Stop any server this norm started and close the cache file."""
+        try:
+            if self._owns_backend:
+                self.backend.close()
+        finally:
+            self.cache.close()
+
+    def __enter__(self) -> "LLMNorm":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # --- pooling over k episodes ----------------------------------------------------
+    def _pooled(self, data, coop, events, returns, episodes, previous) -> np.ndarray:
+        e, n = coop.shape
+        pool = self._pool
+        if pool is None or pool["coop"].shape[0] != n or pool["game"] != data.game \
+                or set(pool["events"]) != set(events):
+            pool = self._pool = {"game": data.game, "coop": np.zeros(n), "returns": np.zeros(n), "episodes": 0.0,
+                                 "events": {k: np.zeros(n) for k in events}}
+        pool["coop"] += coop.sum(0)
+        pool["returns"] += returns.sum(0)
+        pool["episodes"] += float(episodes.sum())
+        for k, v in events.items():
+            pool["events"][k] += v.sum(0)
+        if pool["episodes"] < self.cfg.every_k_episodes:
+            self._counts["pending"] += 1
+            self.last_reasons, self.last_sources = [["pending"] * n for _ in range(e)], ["pending"] * e
+            self.last_scores = previous.astype(np.float32)
+            return previous.astype(np.float32)
+        self._pool = None
+        rep, score, reasons, source = self._evaluate(data.game, pool["coop"], pool["events"], pool["returns"],
+                                                     pool["episodes"], previous.mean(0), data.extra)
+        self.last_reasons, self.last_sources = [list(reasons) for _ in range(e)], [source] * e
+        self.last_scores = np.broadcast_to(score, (e, n)).astype(np.float32)
+        return np.broadcast_to(rep, (e, n)).astype(np.float32)
+
+    # --- one record --------------------------------------------------------------
+    def _evaluate(self, game, coop, events, returns, episodes, previous, extra):
+        """Reputations (N,), scores (N,), reasons and source of one record; never raises for model failures."""
+        self._counts["evaluations"] += 1
+        records = P.records_of(game, coop, events, returns, episodes, previous)
+        if self._breaker_left > 0:
+            self._breaker_left -= 1
+            self._counts["breaker_skips"] += 1
+            self._counts["fallbacks"] += 1
+            rep, reasons = self._fallback(records, "breaker open")
+            return rep, rep, reasons, "breaker"
+        hits_before = self._counts["cache_hits"]
+        calls_before = self._counts["calls"]
+        try:
+            if self.cfg.scoring == "yes_probability":
+                scores, reasons = self._score_yes(game, records, episodes, extra)
+            else:
+                scores, reasons = self._score_generate(game, records, episodes, extra)
+        except Exception as f:  # noqa: BLE001 - a model failure (or any bug here) falls back, never raises
+            if not isinstance(f, _Failed):
+                self._errors["other"] += 1
+                f = _Failed("other", f"{type(f).__name__}: {f}")
+            self._consecutive_fallbacks += 1
+            if self._consecutive_fallbacks >= self.cfg.breaker_failures:
+                self._breaker_left = self.cfg.breaker_cooldown
+                self._consecutive_fallbacks = 0
+            log.warning("llm norm: falling back to the threshold norm for this batch (%s: %s)", f.kind, f)
+            rep, reasons = self._fallback(records, f"fallback after {f.kind}")
+            self._counts["fallbacks"] += 1
+            return rep, rep, reasons, "fallback"
+        self._consecutive_fallbacks = 0
+        self._counts["model_evaluations"] += 1
+        s = np.asarray(scores, np.float64)
+        rep = (s >= self.cfg.threshold).astype(np.float32) if self.cfg.binary else s.astype(np.float32)
+        only_cache = self._counts["calls"] == calls_before and self._counts["cache_hits"] > hits_before
+        return rep, s.astype(np.float32), reasons, "cache" if only_cache else "llm"
+
+    def _fallback(self, records, why: str):
+        acts = np.array([[r.acts for r in records]])
+        data = Interactions("", acts, {}, np.zeros_like(acts), np.ones(1), np.zeros_like(acts))
+        rep = np.asarray(self.fallback(data), np.float32)[0]
+        reasons = [f"{why}: {P.fmt(r.acts)} acts/episode vs threshold {P.fmt(self.act_threshold)}"
+                   for r in records]
+        return rep, reasons
+
+    # --- scoring modes -------------------------------------------------------------
+    def _score_yes(self, game, records, episodes, extra):
+        scores, reasons = [], []
+        for i, r in enumerate(records):
+            msgs = P.yes_messages(game, records, i, episodes, self.act_threshold, self.cfg.norm_text,
+                                  self.cfg.examples, extra, self.cfg.batch_context)
+            payload = {"messages": msgs, "max_tokens": 1, "temperature": self.cfg.temperature,
+                       "seed": self.cfg.seed, "logprobs": True, "top_logprobs": TOP_LOGPROBS}
+            top = self._request(payload, top_logprobs_from_response, _p_yes, vary_on_invalid=False)
+            p = _p_yes(top)
+            scores.append(p)
+            reasons.append(f"P(yes)={p:.2f}; {P.act_phrase(game, r.acts)}")
+        return scores, reasons
+
+    def _score_generate(self, game, records, episodes, extra):
+        cfg = self.cfg
+        if cfg.generate_batch:
+            return self._score_generate_batch(game, records, episodes, extra)
+        schema = P.robot_answer_schema(cfg.binary, cfg.reason_chars)
+        parse = lambda text: parse_robot_answer(text, cfg.binary, cfg.reason_chars)  # noqa: E731
+        scores, reasons = [], []
+        for i in range(len(records)):
+            msgs = P.generate_robot_messages(game, records, i, episodes, self.act_threshold, cfg.binary,
+                                             cfg.norm_text, cfg.examples, extra, cfg.batch_context,
+                                             cfg.reason_chars)
+            text = self._request(self._json_payload(msgs, schema, "reputation"), content_from_response, parse,
+                                 vary_on_invalid=True)
+            score, reason = parse(text)
+            scores.append(score)
+            reasons.append(reason)
+        return scores, reasons
+
+    def _json_payload(self, msgs, schema, name, robots=1):
+        return {"messages": msgs, "max_tokens": self.cfg.max_tokens * robots, "temperature": self.cfg.temperature,
+                "seed": self.cfg.seed,
+                "response_format": {"type": "json_schema",
+                                    "json_schema": {"name": name, "strict": True, "schema": schema}}}
+
+    def _score_generate_batch(self, game, records, episodes, extra):
+        n, cfg = len(records), self.cfg
+        msgs = P.generate_messages(game, records, episodes, self.act_threshold, cfg.binary, cfg.norm_text,
+                                   cfg.examples, extra, cfg.reason_chars)
+        schema = P.generate_schema(n, cfg.binary, cfg.reason_chars)
+        parse = lambda text: parse_generate(text, n, cfg.binary, cfg.reason_chars)  # noqa: E731
+        text = self._request(self._json_payload(msgs, schema, "reputations", n), content_from_response, parse,
+                             vary_on_invalid=True)
+        return parse(text)
+
+    def _request(self, payload: dict, extract, validate, vary_on_invalid: bool):
+        """The validated extract of a response to ``payload``: from the cache, or the model with retries."""
+        key = cache_key(self.backend.model_id, payload)
+        cached = self.cache.get(key) if self.cfg.cache else None
+        if cached is not None:
+            try:
+                validate(cached)
+                self._counts["cache_hits"] += 1
+                return cached
+            except ParseError:
+                pass  # stale entry (e.g. the parser changed): ask again
+        last: _Failed | None = None
+        body = payload
+        for attempt in range(self.cfg.max_retries + 1):
+            if attempt:
+                self._counts["retries"] += 1
+                time.sleep(min(MAX_BACKOFF_S, self.cfg.backoff_s * 2 ** (attempt - 1)))
+            self._counts["calls"] += 1
+            t0 = time.perf_counter()
+            try:
+                response = self.backend.chat(body, self.cfg.timeout_s)
+                value = extract(response)
+                validate(value)
+            except BackendError as e:
+                self._errors[e.kind if e.kind in self._errors else "connection"] += 1
+                last = _Failed(e.kind, str(e))
+                if not e.retryable:
+                    break
+                continue
+            except Exception as e:  # noqa: BLE001 - nothing the backend does may crash training
+                if not isinstance(e, ParseError):
+                    self._errors["other"] += 1
+                    last = _Failed("other", f"{type(e).__name__}: {e}")
+                    continue
+                self._errors["invalid"] += 1
+                last = _Failed("invalid", str(e))
+                if vary_on_invalid:  # the same prompt at temperature 0 would give the same answer
+                    body = {**payload, "temperature": max(0.7, self.cfg.temperature),
+                            "seed": self.cfg.seed + attempt + 1}
+                continue
+            finally:
+                dt = time.perf_counter() - t0
+                self._latency_total += dt
+                self._latencies.append(dt)
+            if isinstance(value, list):
+                value = [list(t) for t in value]
+            if self.cfg.cache:
+                try:
+                    self.cache.put(key, value)
+                except OSError as e:  # a full disk must not stop training; the answer is still good
+                    self._errors["other"] += 1
+                    log.warning("llm norm: could not write the response cache (%s)", e)
+            return value
+        raise last if last is not None else _Failed("unavailable", "no attempt made")
+
+
+def make_llm_norm(cfg: LLMConfig, fallback_threshold: float = 1.0) -> LLMNorm:
+    """The ``llm`` norm of a config; ``fallback_threshold`` is the act threshold (see :class:`LLMNorm`)."""
+    return LLMNorm(cfg, fallback_threshold)

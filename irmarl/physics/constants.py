@@ -1,0 +1,21 @@
+"""Named constants of the physical world: cell size, walls and the robot.
+
+Robot numbers are the ROBOTIS TurtleBot3 Burger's public spec (see
+``robots/turtlebot3_burger/README.md`` for each source).
+"""
+
+from __future__ import annotations
+
+# --- World geometry -----------------------------------------------------------
+CELL_SIZE = 0.30  # metres per grid cell; a Burger (0.138 x 0.178 m) fits with margin
+WALL_THICKNESS = 0.05
+WALL_HEIGHT = 0.10
+
+# --- TurtleBot3 Burger --------------------------------------------------------
+WHEEL_RADIUS = 0.033  # m
+WHEEL_SEPARATION = 0.160  # m, centre to centre of the two wheels
+MAX_LINEAR_SPEED = 0.22  # m/s
+MAX_ANGULAR_SPEED = 2.84  # rad/s
+MAX_WHEEL_SPEED = MAX_LINEAR_SPEED / WHEEL_RADIUS  # rad/s (~6.67, XL430 no-load ~6.4-6.8)
+MOTOR_STALL_TORQUE = 1.5  # N m, Dynamixel XL430-W250 at 12 V
+

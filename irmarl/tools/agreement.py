@@ -1,0 +1,206 @@
+"""Do the grid and physics backends play the same game?
+
+    python -m irmarl.tools.agreement --episodes 200 --game ssg
+
+Each episode resets a grid env and a physics env (both from ``irmarl.make_env``)
+with the same seed, so they start from the same layout, and feeds both the same
+random actions until either episode ends. The grid backend moves robots to the
+rules' target cells; the physics backend drives TurtleBot3s there and reads the
+cells back from their poses, so any disagreement is a robot that did not end in
+its target cell within the control period (or ended in another). Once cells
+differ the two episodes go their own ways; later steps are still compared.
+
+Episode ``k`` uses reset seed ``seed + k`` and actions from
+``numpy.random.default_rng([seed + k, 1])``; :func:`play_episode` replays one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+import irmarl
+from irmarl.games.constants import ACTION_NAMES, NUM_ACTIONS
+from irmarl.envs.parallel_env import IRMarlEnv
+from irmarl.physics.geometry import cell_to_xy
+
+
+@dataclass
+class Mismatch:
+    """First disagreement seen: ``robot`` is None when only rewards or the episode end differ."""
+
+    episode: int
+    step: int
+    kind: str  # "cell", "reward" or "end"
+    robot: int | None = None
+    action: str | None = None
+    start_cell: tuple[int, int] | None = None
+    grid_cell: tuple[int, int] | None = None
+    physics_cell: tuple[int, int] | None = None
+    physics_pose: tuple[float, float, float] | None = None
+    target_offset_m: tuple[float, float] | None = None
+    """Physics (x, y) minus the centre of the grid's cell, metres."""
+    detail: str = ""
+
+    def __str__(self) -> str:
+        where = f"episode {self.episode}, step {self.step}"
+        if self.kind != "cell":
+            return f"{where}: {self.kind} differs: {self.detail}"
+        x, y, yaw = self.physics_pose
+        dx, dy = self.target_offset_m
+        return (f"{where}, robot_{self.robot}: action {self.action} from cell {self.start_cell}; "
+                f"grid cell {self.grid_cell}, physics cell {self.physics_cell} "
+                f"(pose x={x:.3f} m, y={y:.3f} m, yaw={np.degrees(yaw):.0f} deg; "
+                f"{np.hypot(dx, dy) * 100:.1f} cm from the grid cell's centre, dx={dx * 100:+.1f} cm, "
+                f"dy={dy * 100:+.1f} cm)")
+
+
+@dataclass
+class EpisodeComparison:
+    steps: int = 0
+    """Steps both backends played (until the first of them ended)."""
+    robot_steps_agreeing: int = 0
+    steps_agreeing: int = 0
+    """Steps where every robot's cell agreed."""
+    rewards_agreeing: int = 0
+    """Steps where every robot's reward agreed."""
+    same_end: bool = True
+    """Both ended at the same step with the same termination / truncation flags."""
+    mismatches: list[Mismatch] = field(default_factory=list)
+
+    @property
+    def identical(self) -> bool:
+        return self.same_end and self.steps_agreeing == self.steps == self.rewards_agreeing
+
+
+def _cell(env: IRMarlEnv, robot: int) -> tuple[int, int]:
+    return tuple(int(v) for v in env.state.robot_cells[0, robot])
+
+
+def play_episode(grid_env: IRMarlEnv, physics_env: IRMarlEnv, episode: int, seed: int = 0,
+                 record: bool = True) -> EpisodeComparison:
+    """Play episode ``episode`` on both envs and compare them step by step.
+
+    With ``record`` the mismatches of the episode (the first per step) are kept.
+    """
+    episode_seed = seed + episode
+    grid_env.reset(seed=episode_seed)
+    physics_env.reset(seed=episode_seed)
+    for name in ("robot_cells", "item_cells"):
+        if not np.array_equal(getattr(grid_env.state, name), getattr(physics_env.state, name)):
+            raise RuntimeError(f"episode {episode}: the backends laid out different {name} for seed "
+                               f"{episode_seed}; they must share layouts")
+    rng = np.random.default_rng([episode_seed, 1])
+    agents = grid_env.possible_agents
+    result = EpisodeComparison()
+    while grid_env.agents and physics_env.agents:
+        start = grid_env.state.robot_cells[0].copy()
+        acts = rng.integers(0, NUM_ACTIONS, size=len(agents))
+        actions = dict(zip(agents, acts.tolist()))
+        _, grid_rewards, grid_term, grid_trunc, _ = grid_env.step(actions)
+        _, phys_rewards, phys_term, phys_trunc, _ = physics_env.step(actions)
+        result.steps += 1
+        step = result.steps
+        same = (grid_env.state.robot_cells[0] == physics_env.state.robot_cells[0]).all(-1)
+        rewards_equal = all(grid_rewards[a] == phys_rewards[a] for a in agents)
+        result.robot_steps_agreeing += int(same.sum())
+        result.steps_agreeing += int(same.all())
+        result.rewards_agreeing += int(rewards_equal)
+        if record and not same.all():
+            robot = int(np.flatnonzero(~same)[0])
+            cfg = physics_env.config
+            pose = physics_env.world.poses()[robot]
+            centre = cell_to_xy(np.array(_cell(grid_env, robot)), cfg.height, cfg.width)
+            result.mismatches.append(Mismatch(
+                episode=episode, step=step, kind="cell", robot=robot, action=ACTION_NAMES[acts[robot]],
+                start_cell=tuple(int(v) for v in start[robot]), grid_cell=_cell(grid_env, robot),
+                physics_cell=_cell(physics_env, robot), physics_pose=tuple(float(v) for v in pose),
+                target_offset_m=tuple(float(v) for v in pose[:2] - centre)))
+        elif record and not rewards_equal:
+            result.mismatches.append(Mismatch(episode=episode, step=step, kind="reward",
+                                              detail=f"grid {grid_rewards}, physics {phys_rewards}"))
+    grid_flags = (grid_term[agents[0]], grid_trunc[agents[0]])
+    phys_flags = (phys_term[agents[0]], phys_trunc[agents[0]])
+    result.same_end = not grid_env.agents and not physics_env.agents and grid_flags == phys_flags
+    if record and not result.same_end:
+        result.mismatches.append(Mismatch(
+            episode=episode, step=result.steps, kind="end",
+            detail=f"grid (terminated, truncated) = {grid_flags} ended={not grid_env.agents}, "
+                   f"physics {phys_flags} ended={not physics_env.agents}"))
+    return result
+
+
+def agreement(game: str, episodes: int, seed: int = 0, max_steps: int | None = None,
+              **config) -> dict:
+    """Compare ``episodes`` random-action episodes of ``game`` on the two backends.
+
+    Returns the fraction of ``identical_episodes`` (same cells, rewards and end at every
+    step), ``cell_agreement`` (per robot-step), ``step_agreement`` (steps where all robots
+    agree), ``reward_agreement`` (per step), ``divergent_episodes`` (count), ``steps``,
+    ``seconds`` and ``first_mismatch`` (a :class:`Mismatch` or None). ``config`` fields go
+    to the game's config, as do ``max_steps`` when given.
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes: must be >= 1, got {episodes}")
+    if max_steps is not None:
+        config["max_steps"] = max_steps
+    grid_env = irmarl.make_env(game, **config)
+    physics_env = irmarl.make_env(game, backend="physics", **config)
+    start = time.perf_counter()
+    totals = EpisodeComparison()
+    identical = 0
+    first: Mismatch | None = None
+    for episode in range(episodes):
+        result = play_episode(grid_env, physics_env, episode, seed, record=first is None)
+        identical += result.identical
+        totals.steps += result.steps
+        totals.robot_steps_agreeing += result.robot_steps_agreeing
+        totals.steps_agreeing += result.steps_agreeing
+        totals.rewards_agreeing += result.rewards_agreeing
+        if first is None and result.mismatches:
+            first = result.mismatches[0]
+    n = grid_env.config.num_robots
+    return {
+        "game": grid_env.game.name,
+        "episodes": episodes,
+        "identical_episodes": identical / episodes,
+        "divergent_episodes": episodes - identical,
+        "cell_agreement": totals.robot_steps_agreeing / max(totals.steps * n, 1),
+        "step_agreement": totals.steps_agreeing / max(totals.steps, 1),
+        "reward_agreement": totals.rewards_agreeing / max(totals.steps, 1),
+        "steps": totals.steps,
+        "seconds": time.perf_counter() - start,
+        "first_mismatch": first,
+    }
+
+
+def report(result: dict) -> str:
+    """Human-readable summary of :func:`agreement`'s result."""
+    lines = [
+        f"{result['game']}: {result['episodes']} episodes, {result['steps']} steps compared "
+        f"in {result['seconds']:.0f} s",
+        f"  identical episodes (cells, rewards, end): {result['identical_episodes']:.1%} "
+        f"({result['divergent_episodes']} differ)",
+        f"  cell agreement per robot-step:            {result['cell_agreement']:.2%}",
+        f"  steps with every robot's cell agreeing:   {result['step_agreement']:.2%}",
+        f"  steps with every reward agreeing:         {result['reward_agreement']:.2%}",
+        f"  first mismatch: {result['first_mismatch'] or 'none'}",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description="Agreement of the grid and physics backends.")
+    parser.add_argument("--game", default="ssg", choices=["ssg", "ssh", "snowdrift", "staghunt"])
+    parser.add_argument("--episodes", type=int, default=200)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--max-steps", type=int, default=None, help="episode step limit (default: the game's)")
+    args = parser.parse_args(argv)
+    print(report(agreement(args.game, args.episodes, seed=args.seed, max_steps=args.max_steps)))
+
+
+if __name__ == "__main__":
+    main()

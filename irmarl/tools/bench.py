@@ -1,0 +1,381 @@
+"""Throughput of the grid backends and overhead of the physics backend.
+
+    python -m irmarl.tools.bench            # a few minutes
+    python -m irmarl.tools.bench --quick    # under a minute, for a smoke check
+
+Prints Markdown tables. Wall-clock numbers depend on the machine and its load,
+so every table also gives ratios against a baseline measured in the same run:
+
+* grid: the PettingZoo env (``irmarl.make_env``, one world, a dict of actions per
+  step, resets included) against :class:`irmarl.envs.grid.BatchedGridEnv` (B worlds per
+  call, auto-reset). Contenders are timed in interleaved rounds, so a load spike
+  hits all of them alike; each number is the median over rounds.
+* physics: one grid step of ``make_env(..., backend="physics")`` against bare
+  ``mujoco.mj_step`` calls that replay the very control inputs the env produced
+  from the very same states (the logic of
+  :func:`irmarl.tools.bench_util.time_drive_vs_bare`, extended to the whole
+  env step). ``env / bare`` is the wrapper's overhead; the replay is checked to
+  reproduce the env's trajectory bit for bit, so both do the same solver work.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import platform
+import statistics
+import time
+from dataclasses import dataclass
+from typing import Callable, Sequence
+from unittest import mock
+
+import mujoco
+import numpy as np
+
+import irmarl
+from irmarl.games.config import SnowdriftConfig, make_config
+from irmarl.games.constants import NUM_ACTIONS
+from irmarl.envs.grid import BatchedGridEnv
+
+BATCH_SIZES = (1, 16, 256, 1024)
+ROBOT_COUNTS = (2, 4, 8, 16)
+SCALING_BATCH = 256
+NUM_PILES = 5
+
+
+def grid_side(num_robots: int) -> int:
+    """Side of the square grid used for N robots (8 x 8 up to N = 8, else 12 x 12)."""
+    return 8 if num_robots <= 8 else 12
+
+
+def scene_fields(num_robots: int) -> dict[str, int]:
+    """Config fields of the SSG world benchmarked with N robots."""
+    side = grid_side(num_robots)
+    return {"num_robots": num_robots, "height": side, "width": side, "num_piles": NUM_PILES}
+
+
+# --- timing ------------------------------------------------------------------------------
+Stepper = Callable[[int], float]
+"""Runs n steps and returns the seconds the steps themselves took (set-up excluded)."""
+
+
+def calibrate(stepper: Stepper, target_seconds: float) -> int:
+    """Number of steps one timed run needs to last about ``target_seconds`` (after a warm-up)."""
+    stepper(2)
+    n, elapsed = 4, stepper(4)
+    while elapsed < 0.2 * target_seconds:
+        n *= 4
+        elapsed = stepper(n)
+    return max(1, math.ceil(n * target_seconds / max(elapsed, 1e-9)))
+
+
+def interleaved_seconds_per_step(steppers: dict[str, Stepper], target_seconds: float,
+                                 repeats: int) -> dict[str, float]:
+    """Median seconds per step of each stepper, timed in ``repeats`` interleaved rounds."""
+    counts = {name: calibrate(stepper, target_seconds) for name, stepper in steppers.items()}
+    times: dict[str, list[float]] = {name: [] for name in steppers}
+    for _ in range(repeats):
+        for name, stepper in steppers.items():
+            times[name].append(stepper(counts[name]) / counts[name])
+    return {name: statistics.median(values) for name, values in times.items()}
+
+
+# --- grid backends -------------------------------------------------------------------------
+def pettingzoo_stepper(game: str = "ssg", seed: int = 0, **config) -> Stepper:
+    """Random actions through the PettingZoo API of the grid env, resetting finished episodes."""
+    env = irmarl.make_env(game, **config)
+    env.reset(seed=seed)
+    agents = env.possible_agents
+    rng = np.random.default_rng(seed)
+
+    def run(n_steps: int) -> float:
+        actions = rng.integers(0, NUM_ACTIONS, size=(n_steps, len(agents))).tolist()
+        start = time.perf_counter()
+        for row in actions:
+            env.step(dict(zip(agents, row)))
+            if not env.agents:
+                env.reset()
+        return time.perf_counter() - start
+
+    return run
+
+
+def batched_stepper(num_envs: int, game: str = "ssg", seed: int = 0, **config) -> Stepper:
+    """Random actions through :class:`BatchedGridEnv` (auto-reset inside ``step``)."""
+    env = BatchedGridEnv(make_config(game, **config), num_envs=num_envs, seed=seed)
+    env.reset()
+    rng = np.random.default_rng(seed)
+
+    def run(n_steps: int) -> float:
+        actions = rng.integers(0, NUM_ACTIONS, size=(n_steps, num_envs, env.num_robots))
+        start = time.perf_counter()
+        for step_actions in actions:
+            env.step(step_actions)
+        return time.perf_counter() - start
+
+    return run
+
+
+@dataclass
+class GridResults:
+    num_robots: int
+    pettingzoo_steps_per_s: float
+    """Env steps (one world, all robots) per second of the PettingZoo loop."""
+    batched_agent_steps_per_s: dict[int, float]
+    """B -> agent-steps per second of BatchedGridEnv."""
+
+    @property
+    def pettingzoo_agent_steps_per_s(self) -> float:
+        return self.pettingzoo_steps_per_s * self.num_robots
+
+    def speedup(self, num_envs: int) -> float:
+        """Agent-steps/s of BatchedGridEnv(B) over those of the PettingZoo loop."""
+        return self.batched_agent_steps_per_s[num_envs] / self.pettingzoo_agent_steps_per_s
+
+
+def bench_grid(num_robots: int = 4, batch_sizes: Sequence[int] = BATCH_SIZES,
+               target_seconds: float = 0.3, repeats: int = 5, seed: int = 0) -> GridResults:
+    """Agent-steps/s of the PettingZoo grid env and of BatchedGridEnv for each B (SSG)."""
+    fields = scene_fields(num_robots)
+    steppers = {"pettingzoo": pettingzoo_stepper("ssg", seed, **fields)}
+    steppers.update({f"batched_{b}": batched_stepper(b, "ssg", seed, **fields) for b in batch_sizes})
+    seconds = interleaved_seconds_per_step(steppers, target_seconds, repeats)
+    return GridResults(
+        num_robots=num_robots,
+        pettingzoo_steps_per_s=1.0 / seconds["pettingzoo"],
+        batched_agent_steps_per_s={b: b * num_robots / seconds[f"batched_{b}"] for b in batch_sizes},
+    )
+
+
+# --- physics backend -------------------------------------------------------------------------
+@dataclass
+class PhysicsResults:
+    num_robots: int
+    height: int
+    width: int
+    env_s_per_step: float
+    """Median wall time of one ``env.step`` of the physics env (resets included)."""
+    drive_s_per_step: float
+    """Median time of that spent in ``PhysicsWorld.drive`` (controller + mj_step)."""
+    bare_s_per_step: float
+    """Median time of bare ``mj_step`` calls replaying the same controls, per grid step."""
+    ratio: float
+    """Median over rounds of env / bare, measured back to back: the wrapper's overhead."""
+    drive_ratio: float
+    """Median over rounds of drive / bare: the overhead of the world alone."""
+    substeps_per_step: float
+    replay_exact: bool
+    """The bare replay ended in bit-identical qpos/qvel to the env run."""
+
+
+def bench_physics(num_robots: int = 4, n_steps: int = 20, repeats: int = 5, seed: int = 0,
+                  **config) -> PhysicsResults:
+    """Time ``n_steps`` random grid steps of the SSG physics env against bare ``mj_step`` calls
+    (``config`` overrides fields of :func:`scene_fields`).
+
+    A first (warm-up) run records the control input of every ``mj_step`` call and the
+    integration state at every episode start; each round then runs the env from the
+    same seed with the same actions and replays those controls with bare ``mj_step``
+    calls from the recorded states. Only resets at episode ends fall inside the timing.
+    """
+    env = irmarl.make_env("ssg", backend="physics", **{**scene_fields(num_robots), **config})
+    world, model, data = env.world, env.model, env.data
+    nstep = env.config.control_substeps
+    agents = env.possible_agents
+    actions = np.random.default_rng(seed).integers(0, NUM_ACTIONS, size=(n_steps, len(agents))).tolist()
+    state_kind = mujoco.mjtState.mjSTATE_INTEGRATION
+    state = np.empty(mujoco.mj_stateSize(model, state_kind))
+
+    def snapshot() -> np.ndarray:
+        mujoco.mj_getState(model, data, state, state_kind)
+        return state.copy()
+
+    segments: list[tuple[np.ndarray, list[np.ndarray]]] = []  # (start state, ctrl per mj_step call)
+    drive_seconds = [0.0]
+    real_drive = world.drive
+
+    def timed_drive(targets: np.ndarray) -> np.ndarray:
+        start = time.perf_counter()
+        cells = real_drive(targets)
+        drive_seconds[0] += time.perf_counter() - start
+        return cells
+
+    def run_env(on_reset: Callable[[], None] = lambda: None) -> float:
+        env.reset(seed=seed)
+        on_reset()
+        drive_seconds[0] = 0.0
+        start = time.perf_counter()
+        for row in actions:
+            env.step(dict(zip(agents, row)))
+            if not env.agents:
+                env.reset()
+                on_reset()
+        return time.perf_counter() - start
+
+    def run_bare() -> float:
+        ctrl = data.ctrl
+        start = time.perf_counter()
+        for start_state, controls in segments:
+            mujoco.mj_setState(model, data, start_state, state_kind)
+            for tick_ctrl in controls:
+                ctrl[:] = tick_ctrl
+                mujoco.mj_step(model, data, nstep=nstep)
+        return time.perf_counter() - start
+
+    real_step = mujoco.mj_step
+
+    def recording_step(m: mujoco.MjModel, d: mujoco.MjData, nstep: int = 1) -> None:
+        segments[-1][1].append(d.ctrl.copy())
+        real_step(m, d, nstep=nstep)
+
+    with mock.patch.object(mujoco, "mj_step", recording_step):
+        run_env(on_reset=lambda: segments.append((snapshot(), [])))
+    env_final = np.concatenate([data.qpos, data.qvel])
+    run_bare()
+    replay_exact = bool(np.array_equal(env_final, np.concatenate([data.qpos, data.qvel])))
+
+    world.drive = timed_drive  # instance attribute: the env calls self._world.drive
+    env_times, drive_times, bare_times = [], [], []
+    try:
+        for _ in range(repeats):
+            env_times.append(run_env())
+            drive_times.append(drive_seconds[0])
+            bare_times.append(run_bare())
+    finally:
+        del world.drive
+    substeps = sum(len(controls) for _, controls in segments) * nstep / n_steps
+    return PhysicsResults(
+        num_robots=env.config.num_robots,
+        height=env.config.height,
+        width=env.config.width,
+        env_s_per_step=statistics.median(env_times) / n_steps,
+        drive_s_per_step=statistics.median(drive_times) / n_steps,
+        bare_s_per_step=statistics.median(bare_times) / n_steps,
+        ratio=statistics.median(e / b for e, b in zip(env_times, bare_times)),
+        drive_ratio=statistics.median(d / b for d, b in zip(drive_times, bare_times)),
+        substeps_per_step=substeps,
+        replay_exact=replay_exact,
+    )
+
+
+# --- report -------------------------------------------------------------------------------------
+def markdown_table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """A GitHub Markdown table with right-aligned columns (but the first)."""
+    lines = ["| " + " | ".join(headers) + " |",
+             "|" + "|".join([":---"] + ["---:"] * (len(headers) - 1)) + "|"]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def _rate(value: float) -> str:
+    for scale, suffix in ((1e6, "M"), (1e3, "k")):
+        if value >= scale:
+            return f"{value / scale:.3g}{suffix}"
+    return f"{value:.3g}"
+
+
+def grid_table(result: GridResults) -> str:
+    rows = [["PettingZoo `make_env(\"ssg\")`", "1", _rate(result.pettingzoo_steps_per_s),
+             _rate(result.pettingzoo_agent_steps_per_s), "1.0x"]]
+    for b, rate in result.batched_agent_steps_per_s.items():
+        rows.append(["`BatchedGridEnv`", str(b), _rate(rate / (b * result.num_robots)), _rate(rate),
+                     f"{result.speedup(b):.1f}x"])
+    return markdown_table(["backend", "B", "env steps/s", "agent-steps/s", "per agent-step vs PettingZoo"],
+                          rows)
+
+
+def physics_table(results: Sequence[PhysicsResults]) -> str:
+    rows = []
+    for r in results:
+        rows.append([str(r.num_robots), f"{r.height}x{r.width}", f"{r.substeps_per_step:.0f}",
+                     f"{r.env_s_per_step * 1e3:.2f}", f"{r.drive_s_per_step * 1e3:.2f}",
+                     f"{r.bare_s_per_step * 1e3:.2f}", f"{r.ratio:.3f}x", f"{r.drive_ratio:.3f}x",
+                     "yes" if r.replay_exact else "NO"])
+    return markdown_table(["N", "grid", "mj_steps / grid step", "env ms / step", "drive ms / step",
+                           "bare mj_step ms", "env / bare", "drive / bare", "replay exact"], rows)
+
+
+def scaling_table(grid: Sequence[GridResults], physics: Sequence[PhysicsResults]) -> str:
+    rows = []
+    for g, p in zip(grid, physics):
+        rows.append([str(g.num_robots), f"{p.height}x{p.width}", _rate(g.pettingzoo_agent_steps_per_s),
+                     _rate(g.batched_agent_steps_per_s[SCALING_BATCH]), f"{g.speedup(SCALING_BATCH):.0f}x",
+                     f"{p.env_s_per_step * 1e3:.2f}", f"{p.ratio:.3f}x"])
+    return markdown_table(["N", "grid", "PettingZoo agent-steps/s", f"Batched B={SCALING_BATCH} agent-steps/s",
+                           "speed-up", "physics ms / grid step", "physics env / bare"], rows)
+
+
+def bench_physics_workers(num_envs: int = 4, n_steps: int = 5, repeats: int = 3) -> dict[int, float]:
+    """Grid steps/s of BatchedPhysicsEnv with 1 and 2 worker processes, interleaved rounds (median)."""
+    from irmarl.envs.batched_physics import BatchedPhysicsEnv
+
+    envs = {w: BatchedPhysicsEnv(SnowdriftConfig(), num_envs, seed=0, workers=w) for w in (1, 2)}
+    rng = np.random.default_rng(0)
+    times: dict[int, list[float]] = {1: [], 2: []}
+    for _ in range(repeats):
+        for workers, env in envs.items():
+            actions = rng.integers(0, 5, (n_steps, num_envs, 4))
+            start = time.perf_counter()
+            for a in actions:
+                env.step(a)
+            times[workers].append(time.perf_counter() - start)
+    for env in envs.values():
+        env.close()
+    return {w: n_steps * num_envs / float(np.median(t)) for w, t in times.items()}
+
+
+def bench_trainer(iterations: int = 3) -> float:
+    """End-to-end IR-PPO environment steps/s (rollout + update) with the Figure 2 config."""
+    from irmarl.training.ippo import Trainer
+    from irmarl.resources import train_config
+    from irmarl.training.run_config import load_run_config
+
+    args, env = load_run_config(train_config("ssg_irppo"), ["--quiet", "true"])
+    trainer = Trainer(args, env)
+    trainer.iterate()  # warm-up
+    start = time.perf_counter()
+    for _ in range(iterations):
+        trainer.iterate()
+    return iterations * trainer.batch_size / (time.perf_counter() - start)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="short runs (< 1 minute)")
+    args = parser.parse_args(argv)
+    grid_kw = dict(target_seconds=0.05, repeats=3) if args.quick else dict(target_seconds=0.3, repeats=7)
+    physics_kw = dict(n_steps=5, repeats=3) if args.quick else dict(n_steps=30, repeats=7)
+
+    started = time.perf_counter()
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"irmarl {irmarl.__version__} bench{' --quick' if args.quick else ''}: "
+          f"Python {platform.python_version()}, numpy {np.__version__}, mujoco {mujoco.__version__}, "
+          f"{os.cpu_count()} CPUs, load average {load:.2f} at start\n")
+
+    grid = {n: bench_grid(n, BATCH_SIZES if n == 4 else (SCALING_BATCH,), **grid_kw) for n in ROBOT_COUNTS}
+    print("### Grid backend, SSG, N = 4 robots, 8x8, 5 piles (random actions, resets included)\n")
+    print(grid_table(grid[4]) + "\n")
+
+    physics = [bench_physics(n, **physics_kw) for n in ROBOT_COUNTS]
+    print("### Physics backend vs bare `mujoco.mj_step` (SSG, random actions, 5 piles)\n")
+    print(physics_table(physics) + "\n")
+
+    print("### Scaling with the number of robots (SSG, 5 piles)\n")
+    print(scaling_table([grid[n] for n in ROBOT_COUNTS], physics) + "\n")
+
+    workers = bench_physics_workers(n_steps=2 if args.quick else 5, repeats=2 if args.quick else 3)
+    print("### Physics worlds in parallel (BatchedPhysicsEnv, 4 worlds of SSG, N = 4)\n")
+    print(markdown_table(["worker processes", "grid steps/s", "speed-up"],
+                         [[str(w), f"{r:.1f}", f"{r / workers[1]:.2f}x"] for w, r in workers.items()]) + "\n")
+    rate = bench_trainer(1 if args.quick else 3)
+    print(f"### Trainer end to end (train/ssg_irppo.toml: 64 worlds x 50 steps, 4 robots)\n\n"
+          f"{rate:,.0f} environment steps/s ({4 * rate:,.0f} agent-steps/s), one torch thread.\n")
+    print(f"_{'quick' if args.quick else 'full'} run, {time.perf_counter() - started:.0f} s; grid rates are "
+          f"medians of {grid_kw['repeats']} interleaved rounds of ~{grid_kw['target_seconds']} s, physics "
+          f"times medians of {physics_kw['repeats']} back-to-back env/bare rounds of "
+          f"{physics_kw['n_steps']} grid steps._")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,197 @@
+"""Measure the LLM norm against the threshold norm: agreement and latency per scoring mode.
+
+    python -m irmarl.tools.llm_measure --batches 50                       # both modes, grid batches
+    python -m irmarl.tools.llm_measure --batches 50 --episodes-per-batch 4  # pooled (fractional) records
+    python -m irmarl.tools.llm_measure --source synthetic --modes generate
+
+Batches come from the grid snowdrift (``BatchedGridEnv`` + ``SnowdriftConfig()``) driven by biased
+policies: in each episode every robot draws a diligence (0 = never moves, so never clears; 1 = walks
+to the nearest pile) and otherwise moves at random, so per-robot clears range over 0..5. With
+``--source synthetic`` the clears are drawn uniformly from 0..4. Every batch is one record of N
+robots (``--episodes-per-batch`` episodes pooled). The cache starts empty (a fresh temporary
+directory) unless ``--cache-dir`` is given, so latencies are real model calls; repeated prompts
+within the run still hit the cache, and the hits are reported. Nothing is asserted: numbers only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+
+import numpy as np
+
+from irmarl.games.config import SnowdriftConfig
+from irmarl.games.constants import ACTION_DELTAS
+from irmarl.envs.grid import BatchedGridEnv
+from irmarl.ir.llm.config import SCORINGS, LLMConfig
+from irmarl.ir.llm.norm import LLMNorm
+from irmarl.ir.norms import Interactions, ThresholdNorm
+
+DILIGENCE = (0.0, 0.3, 0.6, 1.0)
+
+
+def _greedy_actions(env: BatchedGridEnv, rng: np.random.Generator) -> np.ndarray:
+    """Per world and robot, a move that brings it closer to its nearest live pile (random tie-break)."""
+    s = env.state
+    robots = s.robot_cells[:, :, None, :]  # (B, N, 1, 2)
+    after = robots + ACTION_DELTAS[None, None, :, :]  # (B, N, 5, 2)
+    d = np.abs(after[:, :, :, None, :] - s.item_cells[:, None, None, :, :]).sum(-1)  # (B, N, 5, K)
+    d = np.where(s.item_alive[:, None, None, :], d, 10**6).min(-1).astype(np.float64)  # (B, N, 5)
+    d += rng.random(d.shape) * 0.1
+    return d.argmin(-1)
+
+
+def grid_batches(count: int, episodes_per_batch: int, seed: int, num_envs: int = 8) -> list[Interactions]:
+    cfg = SnowdriftConfig()
+    env = BatchedGridEnv(cfg, num_envs, seed=seed)
+    rng = np.random.default_rng(seed)
+    n = cfg.num_robots
+    env.reset()
+    diligence = rng.choice(DILIGENCE, (num_envs, n))
+    ep_clear = np.zeros((num_envs, n))
+    ep_ret = np.zeros((num_envs, n))
+    pooled = [{"coop": np.zeros(n), "ret": np.zeros(n), "episodes": 0} for _ in range(num_envs)]
+    out: list[Interactions] = []
+    for _ in range(count * episodes_per_batch * (cfg.max_steps + 1) + 1):  # bounded
+        greedy = _greedy_actions(env, rng)
+        random_a = rng.integers(0, len(ACTION_DELTAS), (num_envs, n))
+        u = rng.random((num_envs, n))
+        actions = np.where(diligence == 0, 0, np.where(u < diligence, greedy, random_a))
+        step = env.step(actions)
+        ep_clear += step.outcome.events["cleared"]
+        ep_ret += step.outcome.rewards
+        for e in np.flatnonzero(step.done):
+            p = pooled[e]
+            p["coop"] += ep_clear[e]
+            p["ret"] += ep_ret[e]
+            p["episodes"] += 1
+            ep_clear[e] = 0
+            ep_ret[e] = 0
+            diligence[e] = rng.choice(DILIGENCE, n)
+            if p["episodes"] == episodes_per_batch:
+                coop = p["coop"][None].copy()
+                out.append(Interactions("snowdrift", coop, {"cleared": coop.copy()}, p["ret"][None].copy(),
+                                        np.array([float(episodes_per_batch)]), np.ones((1, n))))
+                pooled[e] = {"coop": np.zeros(n), "ret": np.zeros(n), "episodes": 0}
+                if len(out) == count:
+                    return out
+    return out
+
+
+def synthetic_batches(count: int, seed: int, n: int = 4) -> list[Interactions]:
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(count):
+        coop = rng.integers(0, 5, (1, n)).astype(np.float64)
+        out.append(Interactions("snowdrift", coop, {"cleared": coop.copy()}, np.zeros_like(coop), np.ones(1),
+                                np.ones_like(coop)))
+    return out
+
+
+def _kappa(a: np.ndarray, b: np.ndarray) -> float:
+    po = float((a == b).mean())
+    pa, pb = float(a.mean()), float(b.mean())
+    pe = pa * pb + (1 - pa) * (1 - pb)
+    return (po - pe) / (1 - pe) if pe < 1 else 1.0
+
+
+def _pair_ranking(scores: np.ndarray, acts: np.ndarray, threshold: float) -> float:
+    """Over pairs (a robot good by the threshold rule, a bad one) of the same batch: P(score_good > score_bad)."""
+    wins = total = 0.0
+    for s, a in zip(scores, acts):
+        good, bad = s[a >= threshold], s[a < threshold]
+        for g in good:
+            wins += float((g > bad).sum()) + 0.5 * float((g == bad).sum())
+            total += len(bad)
+    return wins / total if total else float("nan")
+
+
+def measure(cfg: LLMConfig, batches: list[Interactions], act_threshold: float = 1.0) -> dict:
+    ref = ThresholdNorm(act_threshold)
+    norm = LLMNorm(cfg, act_threshold)
+    try:
+        t0 = time.perf_counter()
+        norm.start()
+        startup = time.perf_counter() - t0
+        llm, truth, scores, acts, per_batch = [], [], [], [], []
+        for data in batches:
+            t = time.perf_counter()
+            llm.append(norm(data)[0])
+            per_batch.append(time.perf_counter() - t)
+            scores.append(norm.last_scores[0])
+            truth.append(ref(data)[0])
+            acts.append(data.coop[0] / data.episodes[0])
+        st = norm.stats()
+    finally:
+        norm.close()
+    llm, truth = np.array(llm), np.array(truth)
+    lat = np.array(list(norm._latencies)) if norm._latencies else np.zeros(1)
+    return {"scoring": cfg.scoring, "batches": len(batches), "robots": int(llm.size),
+            "agreement": float((llm == truth).mean()), "kappa": _kappa(llm, truth),
+            "batches_all_agree": float((llm == truth).all(1).mean()),
+            "pair_ranking": _pair_ranking(np.array(scores), np.array(acts), act_threshold),
+            "good_rate_llm": float(llm.mean()), "good_rate_threshold": float(truth.mean()),
+            "startup_s": startup, "model_calls": st["calls"], "cache_hits": st["cache_hits"],
+            "latency_call_mean_s": float(lat.mean()), "latency_call_p50_s": float(np.median(lat)),
+            "latency_call_p95_s": float(np.percentile(lat, 95)),
+            "latency_batch_mean_s": float(np.mean(per_batch)), "retries": st["retries"],
+            "fallbacks": st["fallbacks"], "fallback_rate": st["fallback_rate"],
+            "errors": {k[7:]: v for k, v in st.items() if k.startswith("errors_") and v}}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description="Agreement and latency of the LLM norm vs the threshold norm.")
+    ap.add_argument("--batches", type=int, default=50)
+    ap.add_argument("--modes", default=",".join(SCORINGS), help="comma-separated scoring modes")
+    ap.add_argument("--source", choices=("grid", "synthetic"), default="grid")
+    ap.add_argument("--episodes-per-batch", type=int, default=1)
+    ap.add_argument("--threshold", type=float, default=1.0, help="act threshold of the norm (per episode)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--backend", default="embedded")
+    ap.add_argument("--model", default="")
+    ap.add_argument("--base-url", default="")
+    ap.add_argument("--api-key-env", default="")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--timeout", type=float, default=60.0)
+    ap.add_argument("--no-examples", action="store_true")
+    ap.add_argument("--batch-context", action="store_true")
+    ap.add_argument("--generate-batch", action="store_true", help="generate: one JSON for the whole batch")
+    ap.add_argument("--cache-dir", default="", help="default: a fresh temporary directory")
+    ap.add_argument("--no-cache", action="store_true", help="every robot costs a model call")
+    ap.add_argument("--json", default="", help="also write the results to this file")
+    args = ap.parse_args(argv)
+    if args.source == "grid":
+        batches = grid_batches(args.batches, args.episodes_per_batch, args.seed)
+    else:
+        batches = synthetic_batches(args.batches, args.seed)
+    acts = np.concatenate([b.coop[0] / b.episodes[0] for b in batches])
+    print(f"{len(batches)} batches x {batches[0].coop.shape[1]} robots from {args.source}; acts/episode "
+          f"histogram {dict(zip(*np.unique(np.round(acts, 2), return_counts=True)))}", flush=True)
+    results = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for mode in args.modes.split(","):
+            cfg = LLMConfig(backend=args.backend, scoring=mode, model=args.model, base_url=args.base_url,
+                            api_key_env=args.api_key_env, threads=args.threads, timeout_s=args.timeout,
+                            examples=not args.no_examples, batch_context=args.batch_context,
+                            cache=not args.no_cache, generate_batch=args.generate_batch,
+                            cache_dir=args.cache_dir or f"{tmp}/{mode}")
+            r = measure(cfg, batches, args.threshold)
+            results.append(r)
+            print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()}), flush=True)
+    print(f"\n{'mode':16} {'agree':>6} {'kappa':>6} {'rank':>6} {'all4':>6} {'calls':>6} {'hits':>5} "
+          f"{'call_s':>7} {'p95_s':>6} {'batch_s':>7} {'fallb':>5}")
+    for r in results:
+        print(f"{r['scoring']:16} {r['agreement']:6.3f} {r['kappa']:6.3f} {r['pair_ranking']:6.3f} "
+              f"{r['batches_all_agree']:6.3f} {r['model_calls']:6d} {r['cache_hits']:5d} "
+              f"{r['latency_call_mean_s']:7.3f} {r['latency_call_p95_s']:6.3f} {r['latency_batch_mean_s']:7.3f} "
+              f"{r['fallbacks']:5d}")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(results, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

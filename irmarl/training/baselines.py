@@ -1,0 +1,48 @@
+"""Reference lines for the learning curves: a random policy and the theoretical maximum."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from irmarl.games.config import SnowdriftConfig, StagHuntConfig, WorldConfig
+from irmarl.games.constants import NUM_ACTIONS
+from irmarl.envs.grid import BatchedGridEnv
+
+
+def theoretical_max_return(config: WorldConfig) -> float:
+    """Exact maximum of the mean per-robot episodic return.
+
+    Rewards only move value between robots inside one pile or prey, so the
+    group's total is at most the value of taking every item: K (N b - c) in
+    SSG (each pile pays b to N robots and costs its clearer c), and
+    hares x hare_reward + stags x stag_reward in SSH. The mean per robot is
+    that total over N; it is reached when everything is taken in time.
+    """
+    n = config.num_robots
+    if isinstance(config, SnowdriftConfig):
+        return config.num_piles * (n * config.benefit - config.cost) / n
+    if isinstance(config, StagHuntConfig):
+        return (config.num_hares * config.hare_reward + config.num_stags * config.stag_reward) / n
+    raise TypeError(f"config: unsupported {type(config).__name__}")
+
+
+def random_policy_metrics(config: WorldConfig, episodes: int = 512, seed: int = 0) -> dict[str, float]:
+    """Uniform random actions on the grid: mean per-robot return and fraction of items taken."""
+    num_envs = min(episodes, 256)
+    env = BatchedGridEnv(config, num_envs, seed=seed)
+    rng = np.random.default_rng(seed + 1)
+    env.reset()
+    returns, taken = np.zeros((num_envs, config.num_robots)), np.zeros(num_envs)
+    done_returns, done_taken = [], []
+    while len(done_returns) < episodes:
+        step = env.step(rng.integers(0, NUM_ACTIONS, (num_envs, config.num_robots)))
+        returns += step.outcome.rewards
+        taken += step.outcome.items_taken.sum(-1)
+        for i in np.flatnonzero(step.done):
+            done_returns.append(returns[i].mean())
+            done_taken.append(taken[i] / len(env.game.item_kinds))
+        returns[step.done] = 0.0
+        taken[step.done] = 0.0
+    return {"return": float(np.mean(done_returns[:episodes])),
+            "return_std": float(np.std(done_returns[:episodes])),
+            "taken_fraction": float(np.mean(done_taken[:episodes]))}

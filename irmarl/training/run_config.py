@@ -1,0 +1,142 @@
+"""Training configs: a TOML file plus ``--key value`` overrides, into typed dataclasses.
+
+A config file holds :class:`irmarl.training.ippo.Args` fields at the top level and the
+game's fields (irmarl.games.config) in an ``[env]`` table::
+
+    name = "ssg_irppo"
+    game = "snowdrift"
+    transform = "reputation"
+    [env]
+    cost = 1.5
+
+Overrides use the same names: ``--seed 3``, ``--total_steps 1e5``,
+``--env.cost 2``. Unknown keys and bad values fail before training starts,
+with the key named.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import typing
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from irmarl.games.config import ConfigError, WorldConfig, game_name, make_config
+from irmarl.training.ippo import Args
+from irmarl.ir.llm.config import LLMConfig
+
+
+def _coerce(key: str, value: Any, kind: type) -> Any:
+    """Turn a TOML or command-line value into the field's declared type."""
+    try:
+        if kind is bool:
+            if isinstance(value, bool):
+                return value
+            if str(value).lower() in ("true", "1", "yes"):
+                return True
+            if str(value).lower() in ("false", "0", "no"):
+                return False
+            raise ValueError
+        if kind is int:
+            if isinstance(value, bool):
+                raise ValueError
+            number = float(value) if isinstance(value, str) else value
+            if float(number) != int(float(number)):
+                raise ValueError
+            return int(float(number))
+        if kind is float:
+            if isinstance(value, bool):
+                raise ValueError
+            return float(value)
+        if kind is str:
+            if not isinstance(value, str):
+                raise ValueError
+            return value
+    except (TypeError, ValueError):
+        raise ConfigError(key, f"expected {kind.__name__}, got {value!r}") from None
+    return value
+
+
+def _fields(cls: type) -> dict[str, type]:
+    hints = typing.get_type_hints(cls)
+    return {f.name: hints[f.name] for f in dataclasses.fields(cls)}
+
+
+def parse_overrides(tokens: list[str]) -> dict[str, str]:
+    """``["--seed", "3", "--env.cost=2"]`` -> ``{"seed": "3", "env.cost": "2"}``."""
+    out, i = {}, 0
+    while i < len(tokens):
+        tok = tokens[i]
+        if not tok.startswith("--"):
+            raise ConfigError(tok, "expected --key value")
+        key = tok[2:]
+        if "=" in key:
+            key, value = key.split("=", 1)
+            i += 1
+        else:
+            if i + 1 >= len(tokens):
+                raise ConfigError(key, "missing value")
+            value, i = tokens[i + 1], i + 2
+        out[key.replace("-", "_")] = value
+    return out
+
+
+def build_run_config(data: dict[str, Any], overrides: dict[str, str] | None = None) -> tuple[Args, WorldConfig]:
+    """Validated (Args, game config) from a parsed TOML dict and string overrides."""
+    data = dict(data)
+    env_table = dict(data.pop("env", {}) or {})
+    llm_table = dict(data.pop("llm", {}) or {})
+    for key, value in (overrides or {}).items():
+        if key.startswith("env."):
+            env_table[key[4:]] = value
+        elif key.startswith("llm."):
+            llm_table[key[4:]] = value
+        else:
+            data[key] = value
+    arg_types = _fields(Args)
+    arg_types.pop("llm")
+    for key in data:
+        if key not in arg_types:
+            raise ConfigError(key, f"unknown training key; known: {sorted(arg_types)}, [env] and [llm] fields")
+    llm_types = _fields(LLMConfig)
+    for key in llm_table:
+        if key not in llm_types:
+            raise ConfigError(f"llm.{key}", f"unknown field of LLMConfig; known: {sorted(llm_types)}")
+    try:
+        llm = LLMConfig(**{k: _coerce(f"llm.{k}", v, llm_types[k]) for k, v in llm_table.items()})
+    except ConfigError as err:
+        field = err.field if err.field.startswith("llm.") else f"llm.{err.field}"
+        raise ConfigError(field, str(err).split(": ", 1)[1]) from None
+    args = Args(**{k: _coerce(k, v, arg_types[k]) for k, v in data.items()}, llm=llm)
+    args.game = game_name(args.game)
+    args.validate()
+    env_cls = type(make_config(args.game))
+    env_types = _fields(env_cls)
+    for key in env_table:
+        if key not in env_types:
+            raise ConfigError(f"env.{key}", f"unknown field of {env_cls.__name__}; known: {sorted(env_types)}")
+    try:
+        env = make_config(args.game, **{k: _coerce(k, v, env_types[k]) for k, v in env_table.items()})
+    except ConfigError as err:
+        raise ConfigError(f"env.{err.field}", str(err).split(": ", 1)[1]) from None
+    return args, env
+
+
+def load_run_config(path: str | Path, overrides: list[str] | None = None) -> tuple[Args, WorldConfig]:
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError("config", f"no such file: {path}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError("config", f"{path} is not valid TOML: {err}") from None
+    return build_run_config(data, parse_overrides(overrides or []))
+
+
+def dump_run_config(args: Args, env: WorldConfig) -> str:
+    """The resolved config as TOML (loads back to the same dataclasses)."""
+    fields = dataclasses.asdict(args)
+    return tomli_w.dumps({**fields, "llm": fields.pop("llm"), "env": dataclasses.asdict(env)})

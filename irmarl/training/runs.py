@@ -1,0 +1,192 @@
+"""A training run on disk: resolved config, metrics.csv, atomic checkpoints, curves.png, resume.
+
+Layout of ``<runs_dir>/<name>/seed<N>/``:
+    config.toml      the resolved config (loads back with ``irmarl train config.toml``)
+    metrics.csv      one row per iteration, appended and flushed as training goes
+    checkpoint.pt    the whole trainer state, replaced atomically after each checkpoint
+    curves.png       learning curves, drawn at the end
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from irmarl.training.baselines import random_policy_metrics, theoretical_max_return
+from irmarl.games.config import ConfigError, WorldConfig
+from irmarl.training import checkpoint as checkpoint
+from irmarl.training.ippo import Args, Trainer
+from irmarl.ir import Norm
+from irmarl.training.run_config import dump_run_config
+
+CHECKPOINT = "checkpoint.pt"
+METRICS = "metrics.csv"
+REASONS = "llm_reasons.jsonl"  # the LLM norm's last verdict and reason per robot, one line per iteration
+# Differ between an interrupted and an uninterrupted run by design (wall clock).
+TIMING_KEYS = ("sps",)
+
+
+def run_dir(args: Args) -> Path:
+    return Path(args.runs_dir) / args.name / f"seed{args.seed}"
+
+
+def read_metrics(path: Path) -> list[dict[str, float]]:
+    if not path.is_file():
+        return []
+    with open(path, newline="") as fh:
+        return [{k: float(v) if v not in ("", None) else math.nan for k, v in row.items()}
+                for row in csv.DictReader(fh)]
+
+
+def _truncate_metrics(path: Path, last_iteration: int) -> None:
+    """Drop rows written after the checkpoint we resume from (they will be recomputed)."""
+    if not path.is_file():
+        return
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    if not rows:
+        return
+    header, body = rows[0], rows[1:]
+    col = header.index("iteration")
+    keep = [r for r in body if r and float(r[col]) <= last_iteration]
+    tmp = path.with_suffix(".csv.tmp")
+    with open(tmp, "w", newline="") as fh:
+        csv.writer(fh).writerows([header, *keep])
+    tmp.replace(path)
+
+
+def _log_reasons(path: Path, iteration: int, norm) -> None:
+    """Append the norm's last judged record: per robot its score, verdict source and reason."""
+    scores = np.asarray(getattr(norm, "last_scores", np.zeros((0, 0))))
+    sources = getattr(norm, "last_sources", [])
+    row = {"iteration": iteration, "reasons": list(norm.last_reasons[-1]),
+           "scores": [round(float(x), 4) for x in scores[-1]] if scores.size else [],
+           "source": sources[-1] if sources else ""}
+    with open(path, "a") as fh:
+        fh.write(json.dumps(row) + "\n")
+
+
+def _truncate_reasons(path: Path, last_iteration: int) -> None:
+    if path.is_file():
+        keep = [line for line in path.read_text().splitlines()
+                if line.strip() and json.loads(line)["iteration"] <= last_iteration]
+        path.write_text("".join(f"{line}\n" for line in keep))
+
+
+def _make_norm(args: Args, out: Path) -> Norm | None:
+    """The LLM norm when asked for (its response cache lives in the run directory by default)."""
+    if args.norm != "llm":
+        return None
+    from irmarl.ir.llm import make_llm_norm
+
+    cfg = args.llm if args.llm.cache_dir else dataclasses.replace(args.llm, cache_dir=str(out / "llm_cache"))
+    return make_llm_norm(cfg, fallback_threshold=args.norm_threshold)
+
+
+def train(args: Args, env_config: WorldConfig, resume: bool = False, norm: Norm | None = None) -> Path:
+    """Train (or resume) one run; returns its directory."""
+    out = run_dir(args)
+    ckpt, metrics_path = out / CHECKPOINT, out / METRICS
+    if not resume and (ckpt.exists() or metrics_path.exists()):
+        raise ConfigError("name", f"{out} already holds a run; pass --resume to continue it "
+                          "or choose another --name / --seed (nothing was overwritten)")
+    out.mkdir(parents=True, exist_ok=True)
+    trainer = Trainer(args, env_config, norm if norm is not None else _make_norm(args, out))
+    if resume:
+        if ckpt.exists():
+            state = load_checkpoint(ckpt)
+            saved = {k: v for k, v in state["args"].items() if k not in ("quiet", "total_steps")}
+            now = {k: v for k, v in dataclasses.asdict(args).items() if k not in ("quiet", "total_steps")}
+            if saved != now or state["env_config"] != dataclasses.asdict(env_config):
+                raise ConfigError("config", f"--resume: {ckpt} was written with a different config")
+            trainer.load_state_dict(state)
+        # Rows written after the checkpoint (or, with none, by an attempt that died before its
+        # first one) are recomputed, so drop them.
+        _truncate_metrics(metrics_path, trainer.iteration)
+        _truncate_reasons(out / REASONS, trainer.iteration)
+    (out / "config.toml").write_text(dump_run_config(args, env_config))
+    viz = None
+    if args.rerun != "off":  # needs the rerun extra; see irmarl.viz.record.TrainingRecorder
+        from irmarl.viz.record import TrainingRecorder
+
+        viz = TrainingRecorder(args, env_config, out, start_iteration=trainer.iteration)
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=trainer.num_iterations, initial=trainer.iteration, disable=args.quiet,
+               desc=f"{args.name} seed{args.seed}", unit="it")
+    write_header = not metrics_path.exists() or metrics_path.stat().st_size == 0
+    with open(metrics_path, "a", newline="") as fh:
+        writer = None
+        while trainer.iteration < trainer.num_iterations:
+            metrics = trainer.iterate()
+            if writer is None:
+                writer = csv.DictWriter(fh, fieldnames=list(metrics))
+                if write_header:
+                    writer.writeheader()
+            writer.writerow(metrics)
+            fh.flush()
+            if getattr(trainer.norm, "last_reasons", None):
+                _log_reasons(out / REASONS, trainer.iteration, trainer.norm)
+            if viz is not None:
+                viz.on_iteration(trainer, metrics)
+            last = trainer.iteration == trainer.num_iterations
+            if last or trainer.iteration % args.checkpoint_every == 0:
+                checkpoint.save(trainer.state_dict(), ckpt)
+            bar.update(1)
+            bar.set_postfix(ret=f"{metrics.get('return', math.nan):.2f}",
+                            rep=f"{metrics['reputation_in_force']:.2f}",
+                            coop=f"{metrics.get('coop_per_episode', math.nan):.2f}")
+    bar.close()
+    if viz is not None:
+        viz.close()
+    if norm is None and hasattr(trainer.norm, "close"):  # the LLM norm's server, if this run started it
+        trainer.norm.close()
+    plot_curves(out, env_config)
+    return out
+
+
+def train_job(config: str | Path, argv: list[str]) -> Path:
+    """Train one config (with ``--key value`` overrides) to the end, resuming whatever an
+    earlier attempt of the same run left; a finished run returns at once. For sweeps."""
+    from irmarl.training.run_config import load_run_config
+
+    args, env = load_run_config(config, argv)
+    return train(args, env, resume=run_dir(args).exists())
+
+
+def load_checkpoint(path: str | Path) -> dict:
+    """Load a trainer checkpoint, refusing anything that is not a complete one."""
+    return checkpoint.load(path)
+
+
+def plot_curves(out: Path, env_config: WorldConfig) -> Path:
+    """curves.png: return against references, cooperation, reputation, entropy."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = read_metrics(out / METRICS)
+    steps = np.array([r["global_step"] for r in rows])
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7))
+    rnd = random_policy_metrics(env_config, episodes=256)
+    panels = [("return", "mean episodic return per robot"), ("coop_per_episode", "cooperative acts per episode"),
+              ("reputation_in_force", "reputation (fraction good)"), ("entropy", "policy entropy")]
+    for ax, (key, title) in zip(axes.flat, panels):
+        ax.plot(steps, [r.get(key, math.nan) for r in rows])
+        ax.set_title(title)
+        ax.set_xlabel("environment steps")
+    axes[0, 0].axhline(theoretical_max_return(env_config), color="g", ls="--", label="theoretical max")
+    axes[0, 0].axhline(rnd["return"], color="gray", ls=":", label="random policy")
+    axes[0, 0].legend()
+    fig.tight_layout()
+    path = out / "curves.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path

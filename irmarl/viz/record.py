@@ -1,0 +1,202 @@
+"""Record episodes and training runs as rerun recordings.
+
+    irmarl record runs/ssg_irppo/seed1/checkpoint.pt --out episode.rrd --backend physics --episodes 3
+    irmarl record --random --game ssg --out random.rrd --env height=5 --env width=5
+    irmarl replay episode.rrd                       # opens the rerun viewer on it
+
+:func:`irmarl.training.evaluate.run_episodes` is the episode loop that ``irmarl eval``
+scores too (so ``irmarl record`` shows the episodes ``irmarl eval`` scores), with
+an optional :class:`irmarl.viz.rerun_log.EpisodeRecorder` that only observes. :class:`TrainingRecorder` is what ``irmarl train --rerun ...``
+hooks into the training loop.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import shutil
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+import irmarl
+from irmarl.games.config import ConfigError, WorldConfig, game_name, make_config
+from irmarl.training.evaluate import default_norm, run_episodes
+from irmarl.ir import Norm
+
+
+# ---------------------------------------------------------------------------
+# Training hook
+# ---------------------------------------------------------------------------
+def _live_policy(agents):
+    """The trainer's current actors as an evaluate()-style policy (no copy, no torch RNG use)."""
+    from irmarl.training.evaluate import TrainedPolicy
+
+    policy = TrainedPolicy.__new__(TrainedPolicy)
+    policy.agents = agents
+    return policy
+
+
+class TrainingRecorder:
+    """``irmarl train --rerun {save,spawn,connect}``: per-iteration curves on the ``iteration``
+    timeline and, every ``args.rerun_eval_every`` iterations (and at the last), one sampled
+    evaluation episode of the current policy on the grid backend, with the reputations in force
+    in world 0. The evaluation uses its own env and RNG, so training is not affected.
+    With ``save`` the recording is ``<run_dir>/training.rrd`` (a resumed run writes
+    ``training_from_iter<K>.rrd`` with the same recording id; open both to see one recording).
+    With ``connect`` the viewer or server is at ``$IRMARL_RERUN_URL`` (default rerun's
+    ``rerun+http://127.0.0.1:9876/proxy``)."""
+
+    def __init__(self, args, env_config: WorldConfig, out_dir: str | Path, start_iteration: int = 0):
+        from irmarl.viz.rerun_log import RerunRecorder
+
+        self.args, self.env_config = args, env_config
+        path = None
+        if args.rerun == "save":
+            path = Path(out_dir) / "training.rrd"
+            if start_iteration > 0 and path.exists():
+                path = Path(out_dir) / f"training_from_iter{start_iteration}.rrd"
+        self.path = path
+        self.recorder = RerunRecorder(args.rerun, path, application_id="irmarl_train",
+                                      url=os.environ.get("IRMARL_RERUN_URL"),
+                                      recording_id=f"{args.name}-seed{args.seed}", training=True,
+                                      recording_name=f"{args.name} seed{args.seed}",
+                                      first_step=start_iteration * (env_config.max_steps + 1),
+                                      first_time=start_iteration * (env_config.max_steps + 1)
+                                      * env_config.control_period)
+        self.env = irmarl.make_env(game_name(args.game), backend="grid", **dataclasses.asdict(env_config))
+        self.recorder.prepare(self.env)  # blueprint and scene before the first curves arrive
+        self.norm = default_norm(args)
+        self._last_reasons = None
+
+    def on_iteration(self, trainer, metrics: dict) -> None:
+        it = trainer.iteration
+        self.recorder.set_iteration(it)
+        self.recorder.log_iteration(it, metrics)
+        reasons = getattr(trainer.norm, "last_reasons", None)
+        if reasons is not None and repr(reasons) != self._last_reasons:
+            self._last_reasons = repr(reasons)
+            from irmarl.viz.rerun_log import _reason_of
+
+            for i in range(self.env_config.num_robots):
+                reason = _reason_of(reasons, i, f"robot_{i}")
+                if reason:
+                    self.recorder.log_text(f"robot_{i} norm rationale (training): {reason}", "DEBUG")
+        if it % self.args.rerun_eval_every == 0 or it == trainer.num_iterations:
+            run_episodes(_live_policy(trainer.agents), self.env_config, self.args, episodes=1,
+                         seed=self.args.seed * 1_000_003 + it, recorder=self.recorder,
+                         reputations=trainer.reputations[0], env=self.env, norm=self.norm)
+
+    def close(self) -> None:
+        self.env.close()
+        self.recorder.close()
+
+
+# ---------------------------------------------------------------------------
+# Command line
+# ---------------------------------------------------------------------------
+def _parse_env_overrides(items: list[str]) -> dict:
+    fields = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep:
+            raise ConfigError("env", f"expected KEY=VALUE, got {item!r}")
+        low = text.strip().lower()
+        if low in ("true", "false"):
+            value = low == "true"
+        else:
+            try:
+                value = int(text)
+            except ValueError:
+                try:
+                    value = float(text)
+                except ValueError:
+                    value = text
+        fields[key.strip()] = value
+    return fields
+
+
+def _checkpoint_norm(args) -> Norm | None:
+    if args.norm != "llm":
+        return None
+    try:
+        from irmarl.training.runs import _make_norm
+
+        return _make_norm(args)
+    except Exception as err:  # the LLM extra is optional
+        warnings.warn(f"LLM norm unavailable ({err}); reputations evolve by the threshold norm instead")
+        return None
+
+
+def record_main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="irmarl record", description="Record episodes of a checkpoint "
+                                     "(or of a random policy) to a rerun .rrd file, headlessly.")
+    parser.add_argument("checkpoint", nargs="?", help="a checkpoint.pt (omit with --random)")
+    parser.add_argument("--random", action="store_true", help="a uniform random policy instead of a checkpoint")
+    parser.add_argument("--out", default="episode.rrd", help="the .rrd file to write")
+    parser.add_argument("--backend", choices=("grid", "physics"), default="grid")
+    parser.add_argument("--episodes", type=int, default=1)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--greedy", action="store_true", help="argmax actions instead of sampling")
+    parser.add_argument("--game", default="ssg", help="with --random: ssg (snowdrift) or ssh (staghunt)")
+    parser.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
+                        help="with --random: a config field of the game (repeatable), e.g. height=5")
+    parser.add_argument("--frames", action="store_true", help="also log top-down camera images (slow)")
+    a = parser.parse_args(argv)
+    if a.random == (a.checkpoint is not None):
+        parser.error("give a checkpoint or --random (not both)")
+    if a.episodes < 1:
+        parser.error("--episodes must be >= 1")
+    os.environ.setdefault("MUJOCO_GL", "egl")  # headless: frames through EGL, no GLFW/X11 probing
+    from irmarl.training.ippo import Args
+    from irmarl.viz.rerun_log import RerunRecorder
+
+    if a.random:
+        game = game_name(a.game)
+        env_config = make_config(game, **_parse_env_overrides(a.env))
+        args = Args(game=game)
+        from irmarl.training.evaluate import RandomPolicy
+
+        policy, label, norm = RandomPolicy(env_config.num_robots), "random", None
+    else:
+        if a.env:
+            parser.error("--env applies to --random only (a checkpoint fixes its world)")
+        from irmarl.training.evaluate import TrainedPolicy
+
+        policy = TrainedPolicy.load(a.checkpoint)
+        env_config, args, label = policy.env_config, policy.args, Path(a.checkpoint).parent.name
+        norm = _checkpoint_norm(args)
+    name = f"{game_name(args.game)} {label} {a.backend} seed{a.seed}"
+    with RerunRecorder("save", a.out, application_id="irmarl", recording_name=name, frames=a.frames) as rec:
+        traces = run_episodes(policy, env_config, args, backend=a.backend, episodes=a.episodes, seed=a.seed,
+                              greedy=a.greedy, recorder=rec, frames=a.frames, norm=norm)
+    steps = sum(len(t.actions) for t in traces)
+    mean = float(np.mean([t.rewards.sum(0).mean() for t in traces]))
+    print(f"wrote {a.out}: {len(traces)} episode(s), {steps} steps, mean return per robot {mean:.2f}\n"
+          f"open it with: irmarl replay {a.out}")
+    return 0
+
+
+def viewer_command(path: str) -> list[str]:
+    """The rerun viewer on ``path``; its local gRPC server listens on loopback only."""
+    exe = shutil.which("rerun")
+    return [*([exe] if exe else [sys.executable, "-m", "rerun"]), "--bind", "127.0.0.1", path]
+
+
+def replay_main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="irmarl replay", description="Open a recording in the rerun viewer.")
+    parser.add_argument("recording", help="an .rrd file written by irmarl record or irmarl train --rerun save")
+    parser.add_argument("--detach", action="store_true", help="start the viewer and return at once")
+    a = parser.parse_args(argv)
+    if not Path(a.recording).is_file():
+        print(f"irmarl replay: no such file {a.recording}", file=sys.stderr)
+        return 2
+    cmd = viewer_command(a.recording)
+    if a.detach:
+        subprocess.Popen(cmd, start_new_session=True)
+        return 0
+    return subprocess.call(cmd)
