@@ -29,13 +29,14 @@ def _train(argv: list[str]) -> int:
     from irmarl.resources import train_config
     from irmarl.training.run_config import load_run_config
     from irmarl.training.runs import train
+    from irmarl.viz.record import training_callbacks
 
     try:
         path = train_config(known.config)
     except FileNotFoundError as err:
         raise ConfigError("config", str(err)) from None
-    args, env = load_run_config(path, rest)
-    out = train(args, env, resume=known.resume)
+    cfg = load_run_config(path, rest)
+    out = train(cfg.args, cfg.env, llm=cfg.llm, resume=known.resume, callbacks=training_callbacks(cfg.args))
     print(f"run written to {out}")
     return 0
 

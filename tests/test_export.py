@@ -29,7 +29,7 @@ def trainer_for(config, game, share=False, iterations=2):
     for _ in range(iterations):
         trainer.iterate()
     with torch.no_grad():  # a few iterations leave near-uniform logits (out_std 0.01): spread them as
-        trainer.agents.actor[-1].weight.mul_(300.0)  # a trained actor's, so argmax is not a float-noise tie
+        trainer.agents.actor.weights()[-1][0].mul_(300.0)  # a trained actor's, so argmax is not a float-noise tie
     return trainer
 
 

@@ -1,4 +1,4 @@
-"""The IPPO / IR-PPO trainer: independence, transforms in the rollout, seeding, configs."""
+"""The IPPO / IR-PPO trainer: independence, transforms in the rollout, reputations, GAE, seeding, configs."""
 
 import math
 
@@ -6,55 +6,129 @@ import numpy as np
 import pytest
 import torch
 
+from irmarl.envs.grid import BatchedGridEnv
 from irmarl.games.config import ConfigError, SnowdriftConfig, StagHuntConfig
-from irmarl.training.ippo import Args, RobotAgents, Trainer, clip_grad_norm_per_robot, gini
-from irmarl.training.run_config import build_run_config, load_run_config
+from irmarl.ir import TRANSFORMS, rescale_rewards
+from irmarl.ir.factory import make_norm
 from irmarl.resources import train_config
+from irmarl.training.ippo import Args, RobotAgents, Trainer, compute_gae, gini, sample_actions
+from irmarl.training.run_config import build_run_config, load_run_config
 
 TINY = dict(total_steps=800, num_envs=8, num_steps=25, num_minibatches=2, update_epochs=2, quiet=True)
+
+
+class RecordingGrid(BatchedGridEnv):
+    """The batched grid, keeping per step the raw rewards, the reputations in force and the cells."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.log = []
+
+    def step(self, actions):
+        reputations = self.reputations.copy()  # what the trainer set: the reputations in force now
+        result = super().step(actions)
+        self.log.append({"raw": result.outcome.rewards.copy(), "reputations": reputations,
+                         "cleared": result.outcome.events["cleared"].copy(), "done": result.done.copy(),
+                         "actions": np.asarray(actions).copy()})
+        return result
+
+
+def recording_trainer(env_config=None, **args):
+    args = Args(**{**TINY, **args})
+    env_config = env_config or SnowdriftConfig(max_steps=25)
+    env = RecordingGrid(env_config, args.num_envs, seed=args.seed)
+    norm = make_norm(args.norm, args.norm_threshold, seed=args.seed, placebo_rate=args.placebo_rate)
+    return Trainer(args, env_config, norm, env=env), env
 
 
 def test_robots_are_independent_networks():
     agents = RobotAgents(3, 10, hidden=16)
     x = torch.randn(3, 7, 10)
-    _, logp, _, value = agents.act(x)
+    logp, _, value = agents.evaluate(x, torch.zeros(3, 7, dtype=torch.long))
     (logp[0].sum() + value[0].sum()).backward()
     for p in agents.parameters():
-        assert p.grad[1:].abs().sum() == 0  # only robot 0's slice moved
-        assert p.grad[0].abs().sum() > 0 or p.shape[-1] == 1
+        assert p.grad[1:].abs().sum() == 0  # only robot 0's rows moved
+        assert p.grad[0].abs().sum() > 0
 
 
 def test_shared_parameters_option():
     agents = RobotAgents(3, 10, hidden=16, share=True)
     assert all(p.shape[0] == 1 for p in agents.parameters())
-    assert agents.act(torch.randn(3, 4, 10))[0].shape == (3, 4)
+    assert agents.log_probs(torch.randn(3, 4, 10)).shape == (3, 4, 5)
 
 
 def test_gradient_clipping_is_per_robot():
-    layer = torch.nn.Parameter(torch.zeros(2, 3))
-    layer.grad = torch.tensor([[30.0, 40.0, 0.0], [0.03, 0.04, 0.0]])
-    clip_grad_norm_per_robot([layer], 0.5)
-    assert torch.allclose(layer.grad[0].norm(), torch.tensor(0.5), atol=1e-4)
-    assert torch.allclose(layer.grad[1], torch.tensor([0.03, 0.04, 0.0]))
+    agents = RobotAgents(2, 3, hidden=4)
+    agents.actor.flat.grad = torch.zeros_like(agents.actor.flat)
+    agents.critic.flat.grad = torch.zeros_like(agents.critic.flat)
+    agents.actor.flat.grad[0, :2] = torch.tensor([30.0, 0.0])
+    agents.critic.flat.grad[0, :1] = 40.0  # robot 0: norm 50 over actor and critic together
+    agents.actor.flat.grad[1, :2] = torch.tensor([0.03, 0.04])  # robot 1: norm 0.05, under the limit
+    agents.clip_grad_norm_per_robot(0.5)
+    robot0 = torch.cat([agents.actor.flat.grad[0], agents.critic.flat.grad[0]])
+    assert robot0.norm().item() == pytest.approx(0.5, abs=1e-4)
+    assert torch.allclose(agents.actor.flat.grad[1, :2], torch.tensor([0.03, 0.04]))
 
 
-@pytest.mark.parametrize("transform", ["selfish", "willis"])
-def test_rescaled_return_matches_transform(transform):
-    # selfish changes nothing; willis with s = 1 is equal sharing, which keeps the group mean
-    t = Trainer(Args(transform=transform, **TINY), SnowdriftConfig(max_steps=25))
-    m = t.iterate()
-    assert m["episodes"] == 8
-    assert m["scaled_return"] == pytest.approx(m["return"])
-    if transform == "willis":
-        assert m["return_robot_0"] != pytest.approx(m["return_robot_1"]) or m["return"] == 0
+def test_sampling_follows_the_probabilities():
+    torch.manual_seed(0)
+    probs = torch.tensor([0.1, 0.2, 0.3, 0.4, 0.0])
+    draws = sample_actions(probs.log().expand(200_000, 5))
+    freq = torch.bincount(draws, minlength=5).double() / draws.numel()
+    assert torch.allclose(freq, probs.double(), atol=0.005)  # std error <= 0.0011
+    assert freq[4] == 0
 
 
-def test_reputation_transform_uses_reputations_in_force():
-    t = Trainer(Args(transform="reputation", initial_reputation="bad", **TINY), SnowdriftConfig(max_steps=25))
-    m = t.iterate()  # all bad for the first episodes: rescaled == raw
-    assert m["scaled_return"] == pytest.approx(m["return"])
-    assert m["reputation"] == 0.0
-    assert t.reputations.max() == 1.0 or m["coop_per_episode"] < 1  # the norm ran at each episode end
+@pytest.mark.parametrize("transform", TRANSFORMS)
+def test_rollout_rewards_are_the_transform_of_raw_rewards(transform):
+    # random initial reputations and a per-episode norm give mixed reputations that change mid-rollout
+    trainer, env = recording_trainer(transform=transform, initial_reputation="random", selfishness=1.5,
+                                     num_steps=50)
+    trainer.iterate()
+    assert len(env.log) == 50
+    reps = np.stack([s["reputations"] for s in env.log])  # (T, B, N)
+    assert ((reps.mean(-1) > 0) & (reps.mean(-1) < 1)).any()  # worlds with good and bad robots
+    assert (reps[0] != reps[-1]).any()  # the norm changed them during the rollout
+    for t, s in enumerate(env.log):
+        expected = rescale_rewards(s["raw"], s["reputations"], 1.5, transform)  # (B, N)
+        assert np.allclose(trainer.rew_buf[t].numpy().T, expected, atol=1e-6), f"step {t}"
+    raw = np.stack([s["raw"] for s in env.log])
+    if transform != "selfish":
+        assert not np.allclose(trainer.rew_buf.numpy().transpose(0, 2, 1), raw)  # it did rescale
+
+
+def test_reputations_reach_only_the_next_episode():
+    trainer, env = recording_trainer(norm="threshold", initial_reputation="bad", num_steps=50)
+    trainer.iterate()
+    trainer.iterate()  # 100 steps: four 25-step episodes per world
+    b, n = trainer.args.num_envs, 4
+    cleared, current = np.zeros((b, n)), env.log[0]["reputations"].copy()
+    assert current.max() == 0  # the initial all-bad reputations rule the first episode
+    for s in env.log:
+        assert np.array_equal(s["reputations"], current), "reputations changed inside an episode"
+        cleared += s["cleared"]
+        done = s["done"]
+        current[done] = (cleared[done] >= 1).astype(np.float32)  # the threshold verdict, for the next one
+        cleared[done] = 0
+    assert current.max() == 1  # some robot earned a good reputation
+
+
+def test_gae_hand_computed_with_termination_and_truncation():
+    # one robot, one world, 4 steps: the episode ends at step 1 (a time limit, terminal for GAE)
+    gamma, lam = 0.9, 0.8
+    rewards = torch.tensor([1.0, 2.0, 0.0, 3.0]).view(4, 1, 1)
+    values = torch.tensor([0.5, 1.0, 2.0, 1.5]).view(4, 1, 1)
+    dones = torch.tensor([0.0, 1.0, 0.0, 0.0]).view(4, 1, 1)
+    next_value = torch.tensor([[4.0]])
+    adv = compute_gae(rewards, values, dones, next_value, gamma, lam).flatten().tolist()
+    d3 = 3.0 + 0.9 * 4.0 - 1.5  # bootstraps from the value after the rollout
+    d2 = 0.0 + 0.9 * 1.5 - 2.0
+    d1 = 2.0 - 1.0  # episode ended: no bootstrap
+    d0 = 1.0 + 0.9 * 1.0 - 0.5
+    a3, a2 = d3, d2 + 0.72 * d3
+    a1 = d1  # nothing flows back across the episode end
+    a0 = d0 + 0.72 * a1
+    assert adv == pytest.approx([a0, a1, a2, a3])
 
 
 def test_batch_period_norm():
@@ -69,12 +143,42 @@ def test_same_seed_same_metrics():
         t = Trainer(Args(seed=5, **TINY), SnowdriftConfig(max_steps=25))
         runs.append([{k: v for k, v in t.iterate().items() if k != "sps"} for _ in range(2)])
     assert runs[0] == runs[1]
+    t = Trainer(Args(seed=6, **TINY), SnowdriftConfig(max_steps=25))
+    assert [{k: v for k, v in t.iterate().items() if k != "sps"}] != runs[0][:1]
+
+
+def test_scripted_free_riders_never_clear_and_never_learn():
+    trainer, env = recording_trainer(scripted_robots=[2, 3], initial_reputation="good", num_steps=50)
+    before = [p.detach().clone() for p in trainer.agents.parameters()]
+    m = trainer.iterate()
+    cleared = np.stack([s["cleared"] for s in env.log])  # (T, B, N)
+    assert cleared[..., [2, 3]].sum() == 0 and cleared[..., [0, 1]].sum() > 0
+    for p, q in zip(trainer.agents.parameters(), before):
+        assert torch.equal(p[2:], q[2:])  # scripted rows untouched
+        assert not torch.equal(p[:2], q[:2])  # learners moved
+    assert m["scripted_reputation"] < m["learner_reputation"]  # they never clear, so they end up bad
+    assert m["scripted_return"] > m["learner_return"]  # and they collect the benefit without the cost
+
+
+def test_placebo_norm_ignores_conduct():
+    trainer, env = recording_trainer(norm="placebo", placebo_rate=0.5, initial_reputation="bad", num_steps=50,
+                                     num_envs=32, num_minibatches=4)
+    for _ in range(3):
+        trainer.iterate()
+    reps = np.stack([s["reputations"] for s in env.log[25:]])  # after the first episodes
+    assert 0.4 < reps.mean() < 0.6  # about the rate, whatever the robots cleared
+
+
+def test_non_threshold_norms_must_be_built():
+    with pytest.raises(ConfigError, match="norm"):
+        Trainer(Args(norm="placebo", **TINY), SnowdriftConfig(max_steps=25))
 
 
 def test_staghunt_trains():
     t = Trainer(Args(game="staghunt", **TINY), StagHuntConfig(max_steps=25))
     m = t.iterate()
     assert "stag_hunters_per_episode" in m and not math.isnan(m["return"])
+    assert m["taken_fraction"] > 0  # prey taken count, stags included
 
 
 def test_gini():
@@ -84,10 +188,10 @@ def test_gini():
 
 def test_shipped_configs_load():
     for name in ("ssg_ippo", "ssg_irppo", "ssh_ippo", "ssh_irppo"):
-        args, env = load_run_config(train_config(name))
-        assert args.name == name
-    args, env = load_run_config(train_config("ssg_irppo"), ["--seed", "3", "--env.cost", "2", "--total_steps=1e5"])
-    assert (args.seed, env.cost, args.total_steps) == (3, 2.0, 100000)
+        assert load_run_config(train_config(name)).args.name == name
+    cfg = load_run_config(train_config("ssg_irppo"), ["--seed", "3", "--env.cost", "2", "--total_steps=1e5",
+                                                     "--scripted_robots", "1,3"])
+    assert (cfg.args.seed, cfg.env.cost, cfg.args.total_steps, cfg.args.scripted_robots) == (3, 2.0, 100000, [1, 3])
 
 
 @pytest.mark.parametrize("data,overrides,key", [
@@ -100,6 +204,11 @@ def test_shipped_configs_load():
     ({}, {"env.colour": "red"}, "env.colour"),
     ({"game": "chess"}, {}, "game"),
     ({}, {"num_minibatches": "7"}, "num_minibatches"),
+    ({}, {"scripted_robots": "4"}, "scripted_robots"),
+    ({}, {"scripted_robots": "0,1,2,3"}, "scripted_robots"),
+    ({}, {"scripted_robots": "x"}, "scripted_robots"),
+    ({}, {"placebo_rate": "1.5"}, "placebo_rate"),
+    ({}, {"llm.timeout_s": "-1"}, "llm.timeout_s"),
 ])
 def test_bad_config_names_the_key(data, overrides, key):
     with pytest.raises(ConfigError) as err:

@@ -339,11 +339,11 @@ def test_irppo_trains_with_the_llm_norm(tmp_path):
     from irmarl.training.run_config import load_run_config
     from irmarl.training.runs import read_metrics, train
 
-    args, env = load_run_config(train_config("ssg_irppo"), [
+    cfg = load_run_config(train_config("ssg_irppo"), [
         "--norm", "llm", "--runs_dir", str(tmp_path), "--total_steps", "800", "--num_envs", "8",
         "--num_steps", "25", "--num_minibatches", "2", "--env.max_steps", "25", "--quiet", "true",
         "--llm.timeout_s", "60"])
-    out = train(args, env)
+    out = train(cfg.args, cfg.env, llm=cfg.llm)
     rows = read_metrics(out / "metrics.csv")
     assert len(rows) == 4
     last = rows[-1]

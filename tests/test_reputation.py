@@ -3,7 +3,9 @@
 import numpy as np
 import pytest
 
-from irmarl.ir import Interactions, initial_reputations, make_norm, rescale_rewards
+from irmarl.ir import Interactions, Norm, initial_reputations, rescale_rewards
+from irmarl.ir.factory import make_norm
+from irmarl.ir.norms import PlaceboNorm
 
 R = np.array([[6.0, 2.0, 6.0, 0.0]])
 
@@ -21,10 +23,49 @@ def test_willis_hand_computed():
     assert np.allclose(out[0, 1], (4 + 12) / 5)
 
 
-def test_reputation_reduces_to_willis_when_all_good():
+@pytest.mark.parametrize("reading", ["reputation", "reputation_linear"])
+def test_both_readings_reduce_to_willis_when_all_good(reading):
     for s in (0.5, 1.0, 3.0):
         good = np.ones_like(R)
-        assert np.allclose(rescale_rewards(R, good, s, "reputation"), rescale_rewards(R, good, s, "willis"))
+        assert np.allclose(rescale_rewards(R, good, s, reading), rescale_rewards(R, good, s, "willis"))
+
+
+@pytest.mark.parametrize("reading", ["reputation", "reputation_linear"])
+def test_both_readings_are_selfish_when_no_other_is_good(reading):
+    for s in (0.5, 1.0, 3.0):
+        assert np.allclose(rescale_rewards(R, np.zeros_like(R), s, reading), R)
+    # the only good robot has no good others either
+    assert np.allclose(rescale_rewards(R, np.array([[0.0, 1.0, 0.0, 0.0]]), 1.0, reading)[0, 1], 2.0)
+
+
+def test_readings_differ_with_one_good_other():
+    # s = 1, N = 4, only robot 1 good. Robot 0's own weight: A 1 / (1 + 1) = 1/2; B 1 - 1 / 4 = 3/4.
+    reps = np.array([[0.0, 1.0, 0.0, 0.0]])
+    a = rescale_rewards(R, reps, 1.0, "reputation")[0, 0]
+    b = rescale_rewards(R, reps, 1.0, "reputation_linear")[0, 0]
+    assert a == pytest.approx(0.5 * 6 + 0.5 * 2)  # 4
+    assert b == pytest.approx(0.75 * 6 + 0.25 * 2)  # 5
+
+
+def test_linear_reading_hand_computed_mixed():
+    # s = 2, N = 4, robots 0 and 2 good: scale s + N - 1 = 5.
+    reps = np.array([[1.0, 0.0, 1.0, 0.0]])
+    out = rescale_rewards(R, reps, 2.0, "reputation_linear")
+    # robot 0: G = 1 (robot 2): (1 - 1/5) 6 + 6/5 = 6;   robot 1: G = 2: (1 - 2/5) 2 + (6 + 6)/5 = 3.6
+    # robot 2: G = 1 (robot 0): 6;                        robot 3: G = 2: 0 + 12/5 = 2.4
+    assert np.allclose(out, [[6.0, 3.6, 6.0, 2.4]])
+    # reading A on the same case: robot 1: (2 * 2 + 12) / (2 + 2) = 4; robot 3: 12 / 4 = 3
+    assert np.allclose(rescale_rewards(R, reps, 2.0, "reputation")[0, [1, 3]], [4.0, 3.0])
+
+
+def test_readings_are_convex_mixes():
+    rng = np.random.default_rng(3)
+    rewards = rng.normal(size=(50, 4))
+    reps = (rng.random((50, 4)) < 0.5).astype(float)
+    for reading in ("reputation", "reputation_linear"):
+        out = rescale_rewards(rewards, reps, 1.0, reading)
+        assert np.all(out <= rewards.max(-1, keepdims=True) + 1e-12)
+        assert np.all(out >= rewards.min(-1, keepdims=True) - 1e-12)
 
 
 def test_s1_all_good_is_equal_sharing():
@@ -102,6 +143,27 @@ def test_stern_judging_depends_on_recipients():
 def test_continuous_norm_in_unit_interval():
     out = make_norm("continuous", 2)(data([[0, 1, 3, 2]]))
     assert np.allclose(out, [[0, 0.5, 1, 1]])
+
+
+def test_placebo_ignores_conduct_and_keeps_its_rate():
+    norm = make_norm("placebo", seed=3, placebo_rate=0.7)
+    first = norm(data(np.zeros((4000, 4))))
+    assert abs(first.mean() - 0.7) < 0.02  # 16000 draws: the std error is 0.004
+    again = make_norm("placebo", seed=3, placebo_rate=0.7)(data(np.full((4000, 4), 5.0)))
+    assert np.array_equal(first, again)  # what the robots did changes nothing
+    # its state resumes exactly
+    a = PlaceboNorm(0.5, seed=1)
+    a(data(np.zeros((3, 4))))
+    b = PlaceboNorm(0.5, seed=99)
+    b.load_state_dict(a.state_dict())
+    assert np.array_equal(a(data(np.zeros((5, 4)))), b(data(np.zeros((5, 4)))))
+
+
+def test_rule_norms_have_the_interface_defaults():
+    norm = make_norm("threshold")
+    assert isinstance(norm, Norm)
+    assert norm.rationale() is None and norm.stats() == {} and norm.state_dict() == {}
+    norm.close()
 
 
 def test_initial_reputations():

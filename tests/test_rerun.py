@@ -19,6 +19,7 @@ from irmarl.games.constants import ACTION_DELTAS  # noqa: E402
 from irmarl.training.evaluate import RandomPolicy, run_episodes  # noqa: E402
 from irmarl.training.ippo import Args  # noqa: E402
 from irmarl.viz.rerun_log import RerunRecorder  # noqa: E402
+from irmarl.ir import Norm, Rationale  # noqa: E402
 
 CONFIG = make_config("ssg", num_robots=2, num_piles=2, height=4, width=4, max_steps=6)
 ARGS = Args(game="snowdrift", norm="threshold", norm_threshold=1.0, initial_reputation="bad")
@@ -170,11 +171,14 @@ def test_train_with_rerun_save_writes_an_iteration_timeline(tmp_path):
     from irmarl.training.run_config import load_run_config
     from irmarl.training.runs import train
 
-    args, env = load_run_config(train_config("ssg_irppo"), [
+    cfg = load_run_config(train_config("ssg_irppo"), [
         "--num_envs", "4", "--num_steps", "10", "--num_minibatches", "2", "--update_epochs", "1",
         "--env.max_steps", "10", "--quiet", "true", "--runs_dir", str(tmp_path), "--name", "viz",
         "--total_steps", "160", "--rerun", "save", "--rerun_eval_every", "2"])
-    out = train(args, env)
+    from irmarl.viz.record import training_callbacks
+
+    env = cfg.env
+    out = train(cfg.args, env, callbacks=training_callbacks(cfg.args))
     assert (out / "training.rrd").is_file()
     curves = read(out, index="iteration")
     assert [int(i) for i in curves["iteration"]] == [1, 2, 3, 4]
@@ -185,12 +189,14 @@ def test_train_with_rerun_save_writes_an_iteration_timeline(tmp_path):
     assert "/world/robots/robot_0:Transform3D:translation" in episodes.columns
 
 
-class ReasoningNorm:
-    """A stand-in for the LLM norm: everyone good, with a rationale in ``last_reasons``."""
+class ReasoningNorm(Norm):
+    """A norm that gives reasons, as the LLM norm does: everyone good, with a rationale."""
 
     def __call__(self, data):
-        self.last_reasons = {"robot_0": "joined the stag hunt", 1: "helped robot_0"}
         return np.ones_like(data.coop, dtype=np.float32)
+
+    def rationale(self):
+        return Rationale(["joined the stag hunt", "helped robot_0"], [1.0, 1.0], "test")
 
 
 def test_stag_hunt_events_frames_and_norm_rationale(tmp_path):

@@ -21,15 +21,17 @@ SMALL = ["--num_envs", "8", "--num_steps", "25", "--num_minibatches", "2", "--up
 
 
 def small_run(tmp_path, steps=4000, name="t", extra=()):
-    return load_run_config(train_config("ssg_irppo"),
-                           [*SMALL, "--runs_dir", str(tmp_path), "--name", name, "--total_steps", str(steps), *extra])
+    cfg = load_run_config(train_config("ssg_irppo"),
+                          [*SMALL, "--runs_dir", str(tmp_path), "--name", name, "--total_steps", str(steps), *extra])
+    return cfg.args, cfg.env
 
 
 def test_run_directory_layout(tmp_path):
     out = train(*small_run(tmp_path, 1000))
     assert {p.name for p in out.iterdir()} >= {"config.toml", "metrics.csv", "checkpoint.pt", "curves.png"}
     assert len(read_metrics(out / "metrics.csv")) == 5
-    args, env = load_run_config(out / "config.toml")  # the resolved config loads back
+    cfg = load_run_config(out / "config.toml")  # the resolved config loads back
+    args, env = cfg.args, cfg.env
     assert args.total_steps == 1000 and env.max_steps == 25
 
 
@@ -96,9 +98,9 @@ def test_ir_clears_clearly_more_than_ippo(tmp_path):
     """Reduced-budget Figure 2: IPPO collapses, IR-PPO keeps (and grows) clearing."""
     finals = {}
     for name in ("ssg_ippo", "ssg_irppo"):
-        args, env = load_run_config(train_config(name), ["--runs_dir", str(tmp_path), "--total_steps", "400000",
-                                                         "--quiet", "true", "--seed", "1"])
-        rows = read_metrics(train(args, env) / "metrics.csv")
+        cfg = load_run_config(train_config(name), ["--runs_dir", str(tmp_path), "--total_steps", "400000",
+                                                   "--quiet", "true", "--seed", "1"])
+        rows = read_metrics(train(cfg.args, cfg.env) / "metrics.csv")
         finals[name] = sum(r["taken_fraction"] for r in rows[-10:]) / 10
     assert finals["ssg_irppo"] > finals["ssg_ippo"] + 0.3, finals
 
@@ -113,7 +115,7 @@ def test_checkpoint_header_checksum_and_format(tmp_path):
     path.write_bytes(raw[:-1] + bytes([raw[-1] ^ 1]))
     with pytest.raises(checkpoint.CheckpointError, match="corrupted"):
         checkpoint.load(path)
-    path.write_bytes(raw.replace(b'"format": 1', b'"format": 9'))
+    path.write_bytes(raw.replace(b'"format": 2', b'"format": 9'))
     with pytest.raises(checkpoint.CheckpointError, match="format"):
         checkpoint.load(path)
     path.write_bytes(b"PK\x03\x04 a torch zip")

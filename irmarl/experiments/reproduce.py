@@ -97,7 +97,8 @@ def compare(name: str, configs: dict[str, str], out: Path, seeds: int, workers: 
     groups: dict[str, list[Path]] = {}
     for label, run in zip(labels, runs):
         groups.setdefault(label, []).append(run)
-    args, env = load_run_config(next(iter(configs.values())), overrides)
+    cfg = load_run_config(next(iter(configs.values())), overrides)
+    args, env = cfg.args, cfg.env
     rnd = random_policy_metrics(env, episodes=1024)
     best = theoretical_max_return(env)
     plot_comparison(groups, env, out / f"{name}.png", describe(args, env), random_return=rnd["return"])
@@ -153,7 +154,7 @@ def phase(out: str = "runs/phase", ratios: tuple[float, ...] = (0.5, 1.0, 1.25, 
     table: dict[str, dict[str, list[float]]] = {}
     for (ratio, label), run in zip(keys, runs):
         table.setdefault(f"{ratio:g}", {}).setdefault(label, []).append(final_value(run, "taken_fraction"))
-    args, env = load_run_config(train_config("ssg_ippo"))
+    env = load_run_config(train_config("ssg_ippo")).env
     rnd = random_policy_metrics(env, episodes=1024)["taken_fraction"]
 
     import matplotlib

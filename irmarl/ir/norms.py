@@ -3,6 +3,7 @@
 A norm maps a finished episode's (or batch's) :class:`Interactions` to each
 robot's next reputation. "Cooperative acts" are piles cleared in SSG and stag
 participations in SSH.
+
 ``threshold``      good iff acts >= threshold (the paper's rule).
 ``image_scoring``  good iff acts > 0 and acts >= fraction x the group's mean
                    (Nowak & Sigmund 1998, scored relative to the group).
@@ -14,16 +15,26 @@ participations in SSH.
 ``simple_standing`` second order, more lenient: helping is always good,
                    refusing is good only towards a mostly-bad group.
 ``continuous``     reputation = min(1, acts / threshold) in [0, 1].
+``placebo``        a control, not a norm: each robot is good with probability
+                   ``rate`` in every record, whatever it did. Same amount of
+                   reputation as a real norm that settles at that rate, none
+                   of the information.
+``llm``            a language model judges each robot (irmarl.ir.llm); built
+                   by :func:`irmarl.ir.factory.make_norm`.
+
+Every norm is a :class:`Norm`. Its optional parts (a rationale for the last
+verdicts, counters for the training log, a state to checkpoint, resources to
+close) have defaults here, so callers never need to ask which norm they hold.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Protocol
+from typing import Any, Callable
 
 import numpy as np
 
-NORMS = ("threshold", "image_scoring", "stern_judging", "simple_standing", "continuous")
+NORMS = ("threshold", "image_scoring", "stern_judging", "simple_standing", "continuous", "placebo", "llm")
 INITIAL = ("good", "bad", "random")
 
 
@@ -40,10 +51,44 @@ class Interactions:
     extra: dict = field(default_factory=dict)  # free-form context for richer norms (e.g. an LLM)
 
 
-class Norm(Protocol):
-    """Next reputations (E, N) in [0, 1] from finished interactions."""
+@dataclass
+class Rationale:
+    """Why a norm judged the last record of its last call as it did (per robot)."""
 
-    def __call__(self, data: Interactions) -> np.ndarray: ...
+    reasons: list[str]
+    scores: list[float]
+    source: str = ""  # e.g. "llm", "cache", "fallback"
+
+
+class Norm:
+    """Next reputations (E, N) in [0, 1] from finished interactions.
+
+    Subclasses implement :meth:`__call__`; the rest are optional and default to
+    "nothing to say": rule-based norms need none of them.
+    """
+
+    name = "norm"
+
+    def __call__(self, data: Interactions) -> np.ndarray:
+        raise NotImplementedError
+
+    def rationale(self) -> Rationale | None:
+        """The reasons behind the last verdicts, if the norm gives any."""
+        return None
+
+    def stats(self) -> dict[str, float]:
+        """Counters for the training log (flat numbers, the same keys at every call)."""
+        return {}
+
+    def state_dict(self) -> dict[str, Any]:
+        """What a checkpoint must hold to resume the norm exactly (plain data)."""
+        return {}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`."""
+
+    def close(self) -> None:
+        """Release what the norm started (an LLM server, a cache file)."""
 
 
 def _acts_per_episode(data: Interactions) -> np.ndarray:
@@ -57,16 +102,18 @@ def _others_mostly_good(previous: np.ndarray) -> np.ndarray:
 
 
 @dataclass
-class ThresholdNorm:
+class ThresholdNorm(Norm):
     threshold: float = 1.0
+    name = "threshold"
 
     def __call__(self, data: Interactions) -> np.ndarray:
         return (_acts_per_episode(data) >= self.threshold).astype(np.float32)
 
 
 @dataclass
-class ImageScoringNorm:
+class ImageScoringNorm(Norm):
     fraction: float = 1.0
+    name = "image_scoring"
 
     def __call__(self, data: Interactions) -> np.ndarray:
         acts = _acts_per_episode(data)
@@ -75,8 +122,9 @@ class ImageScoringNorm:
 
 
 @dataclass
-class SternJudgingNorm:
+class SternJudgingNorm(Norm):
     threshold: float = 1.0
+    name = "stern_judging"
 
     def __call__(self, data: Interactions) -> np.ndarray:
         helped = _acts_per_episode(data) >= self.threshold
@@ -84,8 +132,9 @@ class SternJudgingNorm:
 
 
 @dataclass
-class SimpleStandingNorm:
+class SimpleStandingNorm(Norm):
     threshold: float = 1.0
+    name = "simple_standing"
 
     def __call__(self, data: Interactions) -> np.ndarray:
         helped = _acts_per_episode(data) >= self.threshold
@@ -93,28 +142,56 @@ class SimpleStandingNorm:
 
 
 @dataclass
-class ContinuousNorm:
+class ContinuousNorm(Norm):
     threshold: float = 1.0
+    name = "continuous"
 
     def __call__(self, data: Interactions) -> np.ndarray:
         return np.clip(_acts_per_episode(data) / self.threshold, 0.0, 1.0).astype(np.float32)
 
 
-_NORMS: dict[str, Callable[[float], Norm]] = {
+class PlaceboNorm(Norm):
+    """Reputations drawn at random: good with probability ``rate``, independently per robot and record.
+
+    The control that separates "the reputations carry information" from "some
+    of the reward is shared": its draws ignore what the robots did.
+    """
+
+    name = "placebo"
+
+    def __init__(self, rate: float, seed: int = 0):
+        if not 0.0 <= rate <= 1.0:
+            raise ValueError(f"placebo_rate: must be in [0, 1], got {rate}")
+        self.rate = float(rate)
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self, data: Interactions) -> np.ndarray:
+        return (self.rng.random(np.shape(data.coop)) < self.rate).astype(np.float32)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"rng": self.rng.bit_generator.state}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.rng.bit_generator.state = state["rng"]
+
+
+_RULES: dict[str, Callable[[float], Norm]] = {
     "threshold": ThresholdNorm,
     "image_scoring": ImageScoringNorm,
     "stern_judging": SternJudgingNorm,
     "simple_standing": SimpleStandingNorm,
     "continuous": ContinuousNorm,
 }
+RULES = tuple(_RULES)
+"""The rule-based norms :func:`rule_norm` builds (no model, no state)."""
 
 
-def make_norm(name: str, threshold: float = 1.0) -> Norm:
-    """A built-in norm by name; ``threshold`` is its parameter (acts, or fraction for image scoring)."""
+def rule_norm(name: str, threshold: float = 1.0) -> Norm:
+    """A rule-based norm by name; ``threshold`` is its parameter (acts, or fraction for image scoring)."""
     try:
-        return _NORMS[name](threshold)
+        return _RULES[name](threshold)
     except KeyError:
-        raise ValueError(f"norm: must be one of {sorted(_NORMS)}, got {name!r}") from None
+        raise ValueError(f"norm: must be one of {sorted(_RULES)}, got {name!r}") from None
 
 
 def initial_reputations(kind: str, shape: tuple[int, ...], rng: np.random.Generator) -> np.ndarray:

@@ -331,7 +331,8 @@ def bench_trainer(iterations: int = 3) -> float:
     from irmarl.resources import train_config
     from irmarl.training.run_config import load_run_config
 
-    args, env = load_run_config(train_config("ssg_irppo"), ["--quiet", "true"])
+    cfg = load_run_config(train_config("ssg_irppo"), ["--quiet", "true"])
+    args, env = cfg.args, cfg.env
     trainer = Trainer(args, env)
     trainer.iterate()  # warm-up
     start = time.perf_counter()

@@ -2,10 +2,14 @@
 
 File layout: one JSON header line, then the torch-serialised payload::
 
-    {"magic": "irmarl-checkpoint", "format": 1, "sha256": "...", "size": 12345}\\n<payload>
+    {"magic": "irmarl-checkpoint", "format": 2, "sha256": "...", "size": 12345}\\n<payload>
 
 A truncated, corrupted or foreign file fails :func:`load` with a clear error
 before anything is unpickled, so a run is never resumed from half a state.
+The payload holds only tensors and plain data (dicts, lists, numbers,
+strings) and is read with ``torch.load(weights_only=True)``: the checksum
+catches corruption, and the restricted unpickler refuses a crafted file
+instead of running its code.
 """
 
 from __future__ import annotations
@@ -14,12 +18,13 @@ import hashlib
 import io
 import json
 import os
+import pickle
 from pathlib import Path
 
 import torch
 
 MAGIC = "irmarl-checkpoint"
-FORMAT = 1
+FORMAT = 2  # 2: tensors and plain data only (format 1 pickled numpy arrays)
 
 
 class CheckpointError(ValueError):
@@ -57,13 +62,17 @@ def load(path: str | Path) -> dict:
     if not isinstance(header, dict) or header.get("magic") != MAGIC:
         raise CheckpointError(f"checkpoint: {path} is not an irmarl checkpoint (no header)")
     if header.get("format") != FORMAT:
-        raise CheckpointError(f"checkpoint: {path} has format {header.get('format')!r}; "
-                              f"this irmarl reads format {FORMAT}")
+        raise CheckpointError(f"checkpoint: {path} has format {header.get('format')!r}; this irmarl reads "
+                              f"format {FORMAT} only (retrain, or use the irmarl release that wrote it)")
     if len(payload) != header.get("size"):
         raise CheckpointError(f"checkpoint: {path} is truncated ({len(payload)} of {header.get('size')} bytes)")
     if hashlib.sha256(payload).hexdigest() != header.get("sha256"):
         raise CheckpointError(f"checkpoint: {path} is corrupted (checksum mismatch)")
-    state = torch.load(io.BytesIO(payload), map_location="cpu", weights_only=False)
+    try:
+        state = torch.load(io.BytesIO(payload), map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as err:  # a global outside tensors and plain data: refused, never run
+        raise CheckpointError(f"checkpoint: {path} holds more than tensors and plain data; refused "
+                              f"({str(err).splitlines()[0]})") from None
     if not isinstance(state, dict):
         raise CheckpointError(f"checkpoint: {path} holds no trainer state")
     return state

@@ -24,12 +24,19 @@ import torch
 import irmarl
 from irmarl.games.config import WorldConfig, game_name, make_config
 from irmarl.games.constants import NUM_ACTIONS
+from irmarl.games.scripted import scripted_actions
+from irmarl.ir import Interactions, Norm, initial_reputations, rescale_rewards
+from irmarl.ir.factory import make_norm
+from irmarl.training import checkpoint
 from irmarl.training.ippo import Args, RobotAgents
-from irmarl.ir import Interactions, Norm, initial_reputations, make_norm, rescale_rewards
 
 
 class TrainedPolicy:
-    """The robots' actors from a checkpoint; ``policy(obs (N, D)) -> actions (N,)``."""
+    """The robots' actors from a checkpoint; ``policy(obs (N, D), rng, greedy) -> actions (N,)``.
+
+    Robots the run scripted (``args.scripted_robots``) keep untrained networks here;
+    :func:`run_episodes` replaces their actions by their scripted policy, as training did.
+    """
 
     def __init__(self, state: dict):
         self.args = Args(**state["args"])
@@ -44,15 +51,12 @@ class TrainedPolicy:
 
     @classmethod
     def load(cls, path: str | Path) -> "TrainedPolicy":
-        from irmarl.training.runs import load_checkpoint
-
-        return cls(load_checkpoint(path))
+        return cls(checkpoint.load(path))
 
     def logits(self, obs: np.ndarray) -> torch.Tensor:
         """Actor logits (N, NUM_ACTIONS) of observations (N, D), robot i's network on row i."""
         with torch.no_grad():
-            x = torch.as_tensor(np.asarray(obs, np.float32))[:, None, :]  # (N, 1, D)
-            return self.agents._run(self.agents.actor, x)[:, 0]
+            return self.agents.logits(torch.as_tensor(np.asarray(obs, np.float32))[:, None, :])[:, 0]
 
     def __call__(self, obs: np.ndarray, rng: np.random.Generator, greedy: bool = False) -> np.ndarray:
         logits = self.logits(obs)
@@ -90,7 +94,8 @@ class EpisodeTrace:
 
 def default_norm(args) -> Norm:
     """The norm evaluate() uses: the run's own, or the threshold rule in place of the LLM."""
-    return make_norm(args.norm if args.norm != "llm" else "threshold", args.norm_threshold)
+    return make_norm(args.norm if args.norm != "llm" else "threshold", args.norm_threshold, seed=args.seed,
+                     placebo_rate=args.placebo_rate)
 
 
 def run_episodes(policy, env_config: WorldConfig, args, *, backend: str = "grid", episodes: int = 1,
@@ -101,7 +106,7 @@ def run_episodes(policy, env_config: WorldConfig, args, *, backend: str = "grid"
 
     ``reputations`` overrides the initial ones (default: ``args.initial_reputation``);
     ``frames`` renders a top-down camera image per step for the recorder (needs MUJOCO_GL).
-    A norm's optional ``last_reasons`` attribute is passed on as the rationale.
+    The norm's :meth:`~irmarl.ir.norms.Norm.rationale` goes to the recorder with each verdict.
     """
     game = game_name(args.game)
     own_env = env is None
@@ -114,6 +119,7 @@ def run_episodes(policy, env_config: WorldConfig, args, *, backend: str = "grid"
     reps = (initial_reputations(args.initial_reputation, (n,), rng) if reputations is None
             else np.asarray(reputations, np.float32).reshape(n).copy())
     coop_key = env.game.coop_event
+    scripted = np.asarray(args.scripted_robots, dtype=np.int64)
     agents = env.possible_agents
     physics = env.backend == "physics"
     traces = []
@@ -133,6 +139,9 @@ def run_episodes(policy, env_config: WorldConfig, args, *, backend: str = "grid"
             while env.agents:
                 stacked = np.stack([obs[a] for a in agents])
                 actions = np.asarray(policy(stacked, rng, greedy))
+                if scripted.size:  # the run's scripted robots act as they did in training
+                    actions[scripted] = scripted_actions(args.scripted_policy, env.state, env.game, scripted,
+                                                         rng)[0]
                 alive_before = env.state.item_alive[0].copy()
                 obs, rew, _, _, infos = env.step({a: int(actions[i]) for i, a in enumerate(agents)})
                 raw = np.array([rew[a] for a in agents], dtype=np.float64)
@@ -155,7 +164,8 @@ def run_episodes(policy, env_config: WorldConfig, args, *, backend: str = "grid"
             data = Interactions(game, coop[None], {coop_key: coop[None]}, ret[None], np.ones(1), reps[None])
             nxt = np.asarray(norm(data), np.float32)[0]
             if recorder is not None:
-                recorder.end_episode(env, nxt, getattr(norm, "last_reasons", None))
+                why = norm.rationale()
+                recorder.end_episode(env, nxt, why.reasons if why is not None else None)
             traces.append(EpisodeTrace(ep_seed, reps.copy(), nxt.copy(), np.array(acts_log).reshape(-1, n),
                                        np.array(raw_log).reshape(-1, n), np.array(scaled_log).reshape(-1, n),
                                        np.array(cells), None if poses is None else np.array(poses),

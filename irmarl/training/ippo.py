@@ -2,15 +2,19 @@
 
 One actor-critic per robot (no parameter sharing unless asked), no
 centralised critic. Plain IPPO and IR-PPO are this same trainer with a
-different reward transform (irmarl.ir): the transform rescales every
-step's rewards inside the rollout using the reputations in force for that
-episode (or batch), and a norm turns each finished episode's (or batch's)
+different reward transform (:mod:`irmarl.ir.transforms`): the transform
+rescales every step's rewards inside the rollout using the reputations in
+force for that episode (or batch), and a norm (:class:`irmarl.ir.norms.Norm`,
+handed in already built) turns each finished episode's (or batch's)
 cooperative acts into the next reputations.
 
-The robots' networks are stacked: each layer holds one weight matrix per
-robot and runs all robots in one batched matmul, so N independent policies
-cost about as much as one. Gradient clipping is per robot, so no robot's
-update depends on another's gradients.
+The robots' networks are stacked: all of a robot's weights are one row of a
+flat parameter, each layer is a view of those rows and runs every robot in one
+batched matmul, so N independent policies cost about as much as one. Gradient
+clipping is per row, so no robot's update depends on another's gradients.
+
+Scripted robots (``scripted_robots``) act by a fixed policy
+(:mod:`irmarl.games.scripted`); their networks are never updated.
 """
 
 from __future__ import annotations
@@ -22,16 +26,35 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import torch
 import torch.nn as nn
-from torch.distributions import Categorical
 
-from irmarl.games.config import WorldConfig
-from irmarl.games.constants import NUM_ACTIONS
 from irmarl.envs.grid import BatchedGridEnv
-from irmarl.ir.llm.config import LLMConfig
-from irmarl.ir import (INITIAL, NORMS, TRANSFORMS, Interactions, Norm, initial_reputations, make_norm,
-                       rescale_rewards)
+from irmarl.games.config import ConfigError, WorldConfig
+from irmarl.games.constants import NUM_ACTIONS
+from irmarl.games.scripted import SCRIPTED, scripted_actions
+from irmarl.ir.norms import INITIAL, NORMS, Interactions, Norm, ThresholdNorm, initial_reputations
+from irmarl.ir.transforms import TRANSFORMS, rescale_rewards
 
-LLM_METRICS = ("calls", "cache_hits", "retries", "fallbacks", "fallback_rate", "latency_mean_s", "latency_p95_s")
+REPUTATION_SEED_OFFSET = 10_000  # the reputation RNG's seed is args.seed + this (kept from format 1)
+
+
+def keep_freed_memory() -> bool:
+    """Tell glibc's malloc to keep freed memory instead of returning it to the OS.
+
+    Every minibatch allocates and frees tensors of ~1 MB. By default glibc maps
+    such blocks fresh (mmap) or trims the heap after they are freed, so each
+    iteration page-faults ~10^4 times; measured here that cost up to 2x on a
+    batched forward. Returns False where malloc is not glibc's (nothing changes).
+    """
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        m_trim_threshold, m_top_pad, m_mmap_threshold = -1, -2, -3  # glibc's mallopt parameters
+        return bool(libc.mallopt(m_mmap_threshold, 32 << 20) and libc.mallopt(m_trim_threshold, 512 << 20)
+                    and libc.mallopt(m_top_pad, 64 << 20))
+    except (OSError, AttributeError):
+        return False
 
 
 @dataclass
@@ -41,7 +64,7 @@ class Args:
     game: str = "snowdrift"
     """Game: snowdrift (ssg) or staghunt (ssh); its fields come from the config's [env] table."""
     seed: int = 1
-    """Seeds the environments, the reputations and torch."""
+    """Seeds the environments, the reputations, the norm and torch."""
     runs_dir: str = "runs"
     """Folder that holds all runs."""
     total_steps: int = 2_000_000
@@ -51,17 +74,24 @@ class Args:
     num_steps: int = 50
     """Rollout length per world per iteration."""
     transform: str = "reputation"
-    """Reward transform: selfish (plain IPPO), willis or reputation (IR-PPO)."""
+    """Reward transform: selfish (plain IPPO), willis, reputation (IR-PPO) or reputation_linear
+    (the other reading of the paper's eq. (1)-(2)); see irmarl.ir.transforms."""
     selfishness: float = 1.0
     """s, the baseline selfishness of the willis and reputation transforms."""
     norm: str = "threshold"
-    """Reputation norm: threshold, image_scoring, stern_judging, simple_standing, continuous, llm."""
+    """Reputation norm: threshold, image_scoring, stern_judging, simple_standing, continuous, placebo, llm."""
     norm_threshold: float = 1.0
     """The norm's parameter: cooperative acts per episode to be good (image_scoring: fraction of the mean)."""
     norm_period: str = "episode"
     """When reputations are re-evaluated: after each episode of each world, or after each batch."""
+    placebo_rate: float = 0.7
+    """norm = placebo: the probability that a robot is drawn good in each record."""
     initial_reputation: str = "good"
     """Reputations before the first evaluation: good, bad or random."""
+    scripted_robots: list[int] = field(default_factory=list)
+    """Robots (indices) that act by ``scripted_policy`` instead of learning."""
+    scripted_policy: str = "free_rider"
+    """The scripted robots' policy (irmarl.games.scripted): free_rider never takes a pile or prey."""
     learning_rate: float = 2.5e-4
     """Adam learning rate."""
     anneal_lr: bool = True
@@ -100,26 +130,15 @@ class Args:
     """Stream training to rerun: off, save (an .rrd in the run directory), spawn (a viewer) or connect."""
     rerun_eval_every: int = 50
     """With rerun on: record one evaluation episode every this many iterations."""
-    llm: LLMConfig = field(default_factory=LLMConfig)
-    """The LLM evaluator's settings (norm = "llm"), the [llm] table of a config; see irmarl.ir.llm.config."""
 
-    def __post_init__(self) -> None:
-        if isinstance(self.llm, dict):  # loaded back from a checkpoint or a TOML table
-            self.llm = LLMConfig(**self.llm)
-
-    def validate(self) -> None:
-        from irmarl.games.config import ConfigError
-
-        checks = {
-            "transform": self.transform in TRANSFORMS,
-            "norm": self.norm in NORMS or self.norm == "llm",
-            "norm_period": self.norm_period in ("episode", "batch"),
-            "initial_reputation": self.initial_reputation in INITIAL,
-            "rerun": self.rerun in ("off", "save", "spawn", "connect"),
-        }
-        for key, ok in checks.items():
-            if not ok:
-                raise ConfigError(key, f"unknown value {getattr(self, key)!r}")
+    def validate(self, num_robots: int | None = None) -> None:
+        """Raise :class:`ConfigError` naming the first bad field (``num_robots`` checks scripted_robots)."""
+        choices = {"transform": TRANSFORMS, "norm": NORMS, "norm_period": ("episode", "batch"),
+                   "initial_reputation": INITIAL, "rerun": ("off", "save", "spawn", "connect"),
+                   "scripted_policy": SCRIPTED}
+        for key, allowed in choices.items():
+            if getattr(self, key) not in allowed:
+                raise ConfigError(key, f"unknown value {getattr(self, key)!r}; one of {list(allowed)}")
         positive_ints = ("total_steps", "num_envs", "num_steps", "num_minibatches", "update_epochs",
                          "hidden_size", "checkpoint_every", "torch_threads", "rerun_eval_every")
         for key in positive_ints:
@@ -136,30 +155,66 @@ class Args:
             value = getattr(self, key)
             if not isinstance(value, (int, float)) or isinstance(value, bool) or not low < value <= high:
                 raise ConfigError(key, f"must be in ({low}, {high}], got {value!r}")
+        rate = self.placebo_rate
+        if not isinstance(rate, (int, float)) or isinstance(rate, bool) or not 0 <= rate <= 1:
+            raise ConfigError("placebo_rate", f"must be in [0, 1], got {rate!r}")
+        robots = self.scripted_robots
+        if not isinstance(robots, list) or not all(isinstance(i, int) and not isinstance(i, bool) for i in robots):
+            raise ConfigError("scripted_robots", f"must be a list of robot indices, got {robots!r}")
+        if len(set(robots)) != len(robots):
+            raise ConfigError("scripted_robots", f"lists a robot twice: {robots}")
+        if num_robots is not None:
+            if any(not 0 <= i < num_robots for i in robots):
+                raise ConfigError("scripted_robots", f"indices must be in [0, {num_robots}), got {robots}")
+            if len(robots) == num_robots:
+                raise ConfigError("scripted_robots", "at least one robot must learn")
+        if robots and self.share_parameters:
+            raise ConfigError("scripted_robots", "scripted robots need per-robot networks (share_parameters false)")
 
 
 # ---------------------------------------------------------------------------
-# Networks: N independent MLPs evaluated with batched matmuls
+# Networks: N independent MLPs, each robot's weights one row of a flat parameter
 # ---------------------------------------------------------------------------
-class RobotLinear(nn.Module):
-    """``copies`` independent linear layers; input (copies, M, in) -> (copies, M, out)."""
+class StackedMLP(nn.Module):
+    """``copies`` independent MLPs ``sizes[0] -> ... -> sizes[-1]`` with tanh between layers.
 
-    def __init__(self, copies: int, fan_in: int, fan_out: int, std: float = math.sqrt(2)):
+    All weights of copy c are row c of one flat (copies, P) parameter; layer k's
+    weight is the view ``flat[:, a:b].view(copies, in, out)``. Input (copies, M,
+    in) -> (copies, M, out), one ``baddbmm`` per layer for all copies.
+    """
+
+    def __init__(self, copies: int, sizes: list[int], out_std: float):
         super().__init__()
-        weight = torch.empty(copies, fan_out, fan_in)
-        for w in weight:
-            nn.init.orthogonal_(w, std)
-        self.weight = nn.Parameter(weight.transpose(1, 2).contiguous())
-        self.bias = nn.Parameter(torch.zeros(copies, 1, fan_out))
+        self.copies = copies
+        self.layers: list[tuple[int, int, int]] = []  # (offset, fan_in, fan_out)
+        offset = 0
+        for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
+            self.layers.append((offset, fan_in, fan_out))
+            offset += fan_in * fan_out + fan_out
+        flat = torch.zeros(copies, offset)
+        for k, (start, fan_in, fan_out) in enumerate(self.layers):
+            std = out_std if k == len(self.layers) - 1 else math.sqrt(2)
+            for c in range(copies):  # CleanRL's init: orthogonal weights, zero biases
+                weight = torch.empty(fan_out, fan_in)
+                nn.init.orthogonal_(weight, std)
+                flat[c, start:start + fan_in * fan_out] = weight.T.reshape(-1)
+        self.flat = nn.Parameter(flat)
+
+    def weights(self) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """(weight (copies, in, out), bias (copies, 1, out)) per layer, as views of the flat rows."""
+        out = []
+        for start, fan_in, fan_out in self.layers:
+            end = start + fan_in * fan_out
+            out.append((self.flat[:, start:end].view(self.copies, fan_in, fan_out),
+                        self.flat[:, end:end + fan_out].view(self.copies, 1, fan_out)))
+        return out
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.baddbmm(self.bias, x, self.weight)
-
-
-def mlp(copies: int, fan_in: int, hidden: int, fan_out: int, out_std: float) -> nn.Sequential:
-    return nn.Sequential(RobotLinear(copies, fan_in, hidden), nn.Tanh(),
-                         RobotLinear(copies, hidden, hidden), nn.Tanh(),
-                         RobotLinear(copies, hidden, fan_out, std=out_std))
+        layers = self.weights()
+        for weight, bias in layers[:-1]:
+            x = torch.tanh(torch.baddbmm(bias, x, weight))
+        weight, bias = layers[-1]
+        return torch.baddbmm(bias, x, weight)
 
 
 class RobotAgents(nn.Module):
@@ -169,35 +224,68 @@ class RobotAgents(nn.Module):
         super().__init__()
         self.num_robots, self.obs_dim, self.share = num_robots, obs_dim, share
         copies = 1 if share else num_robots
-        self.critic = mlp(copies, obs_dim, hidden, 1, out_std=1.0)
-        self.actor = mlp(copies, obs_dim, hidden, NUM_ACTIONS, out_std=0.01)
+        self.actor = StackedMLP(copies, [obs_dim, hidden, hidden, NUM_ACTIONS], out_std=0.01)
+        self.critic = StackedMLP(copies, [obs_dim, hidden, hidden, 1], out_std=1.0)
 
-    def _run(self, net: nn.Module, x: torch.Tensor) -> torch.Tensor:
-        if self.share:
+    def _run(self, net: StackedMLP, x: torch.Tensor) -> torch.Tensor:
+        if self.share:  # one copy sees every robot's samples
             n, m, d = x.shape
             return net(x.reshape(1, n * m, d)).reshape(n, m, -1)
         return net(x)
 
+    def logits(self, x: torch.Tensor) -> torch.Tensor:
+        return self._run(self.actor, x)
+
     def value(self, x: torch.Tensor) -> torch.Tensor:
         return self._run(self.critic, x).squeeze(-1)
 
-    def act(self, x: torch.Tensor, action: torch.Tensor | None = None):
-        """(action, log_prob, entropy, value), each (N, M)."""
-        dist = Categorical(logits=self._run(self.actor, x))
-        if action is None:
-            action = dist.sample()
-        return action, dist.log_prob(action), dist.entropy(), self.value(x)
+    def log_probs(self, x: torch.Tensor) -> torch.Tensor:
+        """Log-probabilities (N, M, NUM_ACTIONS) of every action."""
+        return self.logits(x).log_softmax(-1)
+
+    def evaluate(self, x: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(log_prob of ``action``, entropy, value), each (N, M)."""
+        log_probs = self.logits(x).log_softmax(-1)
+        entropy = -(log_probs.exp() * log_probs).sum(-1)
+        return log_probs.gather(-1, action.unsqueeze(-1)).squeeze(-1), entropy, self.value(x)
+
+    def clip_grad_norm_per_robot(self, max_norm: float) -> torch.Tensor:
+        """Scale each robot's gradient (actor and critic rows together) to norm <= ``max_norm``."""
+        sq = self.actor.flat.grad.pow(2).sum(1) + self.critic.flat.grad.pow(2).sum(1)
+        norms = sq.sqrt()
+        scale = (max_norm / (norms + 1e-6)).clamp(max=1.0)[:, None]
+        self.actor.flat.grad.mul_(scale)
+        self.critic.flat.grad.mul_(scale)
+        return norms
 
 
-def clip_grad_norm_per_robot(params: list[nn.Parameter], max_norm: float) -> torch.Tensor:
-    """Clip each robot's gradient (leading dimension) to ``max_norm``; returns the norms."""
-    sq = sum(p.grad.reshape(p.shape[0], -1).pow(2).sum(1) for p in params if p.grad is not None)
-    norms = sq.sqrt()
-    scale = (max_norm / (norms + 1e-6)).clamp(max=1.0)
-    for p in params:
-        if p.grad is not None:
-            p.grad.mul_(scale.view(-1, *([1] * (p.dim() - 1))))
-    return norms
+def sample_actions(log_probs: torch.Tensor) -> torch.Tensor:
+    """One action per row of ``log_probs`` (..., A) by an exponential race: argmax_a log p_a - log E_a
+    with E_a ~ Exp(1) picks a with probability p_a (cheaper than building a Categorical)."""
+    return (log_probs - torch.empty_like(log_probs).exponential_().log()).argmax(-1)
+
+
+# ---------------------------------------------------------------------------
+# Advantages
+# ---------------------------------------------------------------------------
+def compute_gae(rewards: torch.Tensor, values: torch.Tensor, dones: torch.Tensor, next_value: torch.Tensor,
+                gamma: float, lam: float) -> torch.Tensor:
+    """Generalised advantage estimates (T, ...) of a rollout.
+
+    ``dones[t]`` marks that the episode ended at step t (termination *or* time
+    limit): the value after it is not bootstrapped. A time limit is terminal
+    here because time left is observed, so the value at the limit is zero
+    either way. ``next_value`` is the value of the observation after the rollout.
+    """
+    adv = torch.zeros_like(rewards)
+    last = torch.zeros_like(next_value)
+    for t in reversed(range(rewards.shape[0])):
+        nonterminal = 1.0 - dones[t]
+        following = next_value if t == rewards.shape[0] - 1 else values[t + 1]
+        delta = rewards[t] + gamma * following * nonterminal - values[t]
+        last = delta + gamma * lam * nonterminal * last
+        adv[t] = last
+    return adv
 
 
 # ---------------------------------------------------------------------------
@@ -213,6 +301,7 @@ class EpisodeTracker:
     raw: np.ndarray = None
     scaled: np.ndarray = None
     events: dict = None
+    taken: np.ndarray = None  # (B,) items (piles, prey) taken this episode
     length: np.ndarray = None
     finished: list = field(default_factory=list)
 
@@ -220,27 +309,29 @@ class EpisodeTracker:
         shape = (self.num_envs, self.num_robots)
         self.raw, self.scaled = np.zeros(shape), np.zeros(shape)
         self.events = {k: np.zeros(shape, np.int64) for k in self.event_names}
+        self.taken = np.zeros(self.num_envs, np.int64)
         self.length = np.zeros(self.num_envs, np.int64)
 
-    def add(self, raw, scaled, events) -> None:
+    def add(self, raw, scaled, events, items_taken) -> None:
         self.raw += raw
         self.scaled += scaled
         for k, v in events.items():
             self.events[k] += v
+        self.taken += items_taken.sum(-1)
         self.length += 1
 
     def finish(self, done: np.ndarray, reputations: np.ndarray) -> dict:
         """Close the episodes of worlds in ``done``; returns their records and clears them."""
         idx = np.flatnonzero(done)
         record = {"raw": self.raw[idx].copy(), "scaled": self.scaled[idx].copy(),
-                  "events": {k: v[idx].copy() for k, v in self.events.items()},
+                  "events": {k: v[idx].copy() for k, v in self.events.items()}, "taken": self.taken[idx].copy(),
                   "length": self.length[idx].copy(), "reputations": reputations[idx].copy()}
         if idx.size:
             self.finished.append(record)
         self.raw[idx] = self.scaled[idx] = 0.0
         for v in self.events.values():
             v[idx] = 0
-        self.length[idx] = 0
+        self.taken[idx] = self.length[idx] = 0
         return record
 
 
@@ -253,8 +344,9 @@ def gini(values: np.ndarray) -> float:
     return float((2 * np.arange(1, n + 1) - n - 1) @ v / (n * v.sum()))
 
 
-def summarize(records: list[dict], num_items: int, coop_event: str) -> dict[str, float]:
-    """Metrics over the episodes finished in one iteration."""
+def summarize(records: list[dict], num_items: int, coop_event: str,
+              learners: np.ndarray | None = None) -> dict[str, float]:
+    """Metrics over the episodes finished in one iteration (``learners``: mask of learning robots)."""
     if not records:
         return {}  # the trainer fills the same keys with NaN
     raw = np.concatenate([r["raw"] for r in records])
@@ -262,14 +354,19 @@ def summarize(records: list[dict], num_items: int, coop_event: str) -> dict[str,
     events = {k: np.concatenate([r["events"][k] for r in records]) for k in records[0]["events"]}
     reps = np.concatenate([r["reputations"] for r in records])
     per_robot = raw.mean(0)
+    taken = np.concatenate([r["taken"] for r in records])
     out = {"episodes": float(len(raw)), "return": float(raw.mean()), "return_std": float(raw.mean(1).std()),
            "scaled_return": float(scaled.mean()),
-           "taken_fraction": float(sum(v.sum() for k, v in events.items() if k != "stags")
-                                   / (len(raw) * num_items)) if coop_event == "cleared" else 0.0,
+           "taken_fraction": float(taken.mean() / num_items),  # items taken per episode / items
            "coop_per_episode": float(events[coop_event].sum(1).mean()),
            "reputation": float(reps.mean()), "gini": gini(per_robot),
            "min_max_return": float(per_robot.min() / per_robot.max()) if per_robot.max() > 0 else 0.0,
            "episode_length": float(np.concatenate([r["length"] for r in records]).mean())}
+    if learners is not None and not learners.all():
+        out["learner_return"] = float(raw[:, learners].mean())
+        out["scripted_return"] = float(raw[:, ~learners].mean())
+        out["learner_reputation"] = float(reps[:, learners].mean())
+        out["scripted_reputation"] = float(reps[:, ~learners].mean())
     if coop_event == "stags":
         out["stag_hunters_per_episode"] = float(events["stags"].sum(1).mean())  # robots x stags caught
         out["hares_per_episode"] = float(events["hares"].sum(1).mean())
@@ -284,120 +381,138 @@ def summarize(records: list[dict], num_items: int, coop_event: str) -> dict[str,
 # The trainer
 # ---------------------------------------------------------------------------
 class Trainer:
-    """IPPO / IR-PPO on the batched grid backend; state is fully checkpointable."""
+    """IPPO / IR-PPO on a batched backend; state is fully checkpointable."""
 
-    def __init__(self, args: Args, env_config: WorldConfig, norm: Norm | None = None):
-        args.validate()
-        self.args, self.env_config = args, env_config
+    def __init__(self, args: Args, env_config: WorldConfig, norm: Norm | None = None, env=None):
+        """``norm``: the built norm (irmarl.ir.factory.make_norm); may be omitted for the threshold
+        norm. ``env``: a batched env (default: the grid backend with ``args.num_envs`` worlds)."""
+        args.validate(env_config.num_robots)
+        if norm is None:
+            if args.norm != "threshold":
+                raise ConfigError("norm", f"{args.norm!r} must be built by irmarl.ir.factory.make_norm and passed in")
+            norm = ThresholdNorm(args.norm_threshold)
+        self.args, self.env_config, self.norm = args, env_config, norm
+        keep_freed_memory()
         torch.set_num_threads(args.torch_threads)
         torch.manual_seed(args.seed)
-        self.env = BatchedGridEnv(env_config, args.num_envs, seed=args.seed)
-        self.game_name = self.env.game.name
-        self.coop_event = self.env.game.coop_event
-        self.num_items = len(self.env.game.item_kinds)
-        self.norm = norm if norm is not None else make_norm(args.norm, args.norm_threshold)
-        n = env_config.num_robots
-        self.rep_rng = np.random.default_rng(args.seed + 10_000)
-        self.reputations = initial_reputations(args.initial_reputation, (args.num_envs, n), self.rep_rng)
+        self.env = env if env is not None else BatchedGridEnv(env_config, args.num_envs, seed=args.seed)
+        self.game = self.env.game
+        self.coop_event = self.game.coop_event
+        self.num_items = len(self.game.item_kinds)
+        n, b, t = env_config.num_robots, args.num_envs, args.num_steps
+        self.learners = np.ones(n, dtype=bool)
+        self.learners[args.scripted_robots] = False
+        self.scripted = np.flatnonzero(~self.learners)
+        self.script_rng = np.random.default_rng([args.seed, REPUTATION_SEED_OFFSET + 1])
+        self.rep_rng = np.random.default_rng(args.seed + REPUTATION_SEED_OFFSET)
+        self.reputations = initial_reputations(args.initial_reputation, (b, n), self.rep_rng)
         self.agents = RobotAgents(n, self.env.obs_dim, args.hidden_size, args.share_parameters)
-        self.optimizer = torch.optim.Adam(self.agents.parameters(), lr=args.learning_rate, eps=1e-5)
-        self.tracker = EpisodeTracker(args.num_envs, n, self.env.game.event_names)
-        self.batch_events = np.zeros((args.num_envs, n), np.int64)
+        self.optimizer = torch.optim.Adam(self.agents.parameters(), lr=args.learning_rate, eps=1e-5, fused=True)
+        self.tracker = EpisodeTracker(b, n, self.game.event_names)
+        self.batch_events = np.zeros((b, n), np.int64)
         self.batch_episodes = 0
         self.iteration, self.global_step = 0, 0
-        self.batch_size = args.num_envs * args.num_steps
+        self.batch_size = b * t
         self.num_iterations = max(1, args.total_steps // self.batch_size)
+        # Rollout buffers, robot-major after the time axis, reused every iteration.
+        self.obs_buf = torch.zeros((t, n, b, self.env.obs_dim))
+        self.act_buf = torch.zeros((t, n, b), dtype=torch.long)
+        self.logp_buf, self.val_buf = torch.zeros((t, n, b)), torch.zeros((t, n, b))
+        self.rew_buf, self.done_buf = torch.zeros((t, n, b)), torch.zeros((t, 1, b))
+        self.learner_weight = torch.from_numpy(self.learners.astype(np.float32))
         self.env.set_reputations(self.reputations)
         self.next_obs = self.env.reset()
 
     # --- reputations ------------------------------------------------------------
     def _evaluate_reputations(self, idx: np.ndarray, record: dict) -> None:
-        data = Interactions(self.game_name, record["events"][self.coop_event], record["events"],
+        data = Interactions(self.game.name, record["events"][self.coop_event], record["events"],
                             record["raw"], np.ones(len(idx)), self.reputations[idx].copy())
         self.reputations[idx] = np.asarray(self.norm(data), dtype=np.float32)
 
     def _evaluate_batch_reputations(self) -> None:
         coop = self.batch_events.sum(0, keepdims=True).astype(np.float64)
-        episodes = max(self.batch_episodes, 1) / 1.0
-        data = Interactions(self.game_name, coop, {self.coop_event: coop}, np.zeros_like(coop),
-                            np.array([episodes]), self.reputations.mean(0, keepdims=True))
+        data = Interactions(self.game.name, coop, {self.coop_event: coop}, np.zeros_like(coop),
+                            np.array([max(self.batch_episodes, 1)], dtype=np.float64),
+                            self.reputations.mean(0, keepdims=True))
         self.reputations[:] = np.asarray(self.norm(data), dtype=np.float32)
         self.batch_events[:] = 0
         self.batch_episodes = 0
 
+    def _put_scripted(self, action: torch.Tensor) -> None:
+        """Overwrite the scripted robots' rows of ``action`` (N, B) with their scripted policy's actions."""
+        scripted = scripted_actions(self.args.scripted_policy, self.env.state, self.game, self.scripted,
+                                    self.script_rng)  # (B, k)
+        action[self.scripted] = torch.from_numpy(scripted.T)
+
     # --- one iteration ------------------------------------------------------------
     def iterate(self) -> dict[str, float]:
-        args, n, b, t_len = self.args, self.env_config.num_robots, self.args.num_envs, self.args.num_steps
+        args, n, t_len = self.args, self.env_config.num_robots, self.args.num_steps
         start = time.perf_counter()
         if args.anneal_lr:
             frac = 1.0 - self.iteration / self.num_iterations
             self.optimizer.param_groups[0]["lr"] = frac * args.learning_rate
 
         # ---- 1. Rollout: act, step the worlds, rescale rewards with the reputations in force
-        obs_buf = torch.zeros((t_len, n, b, self.env.obs_dim))
-        act_buf = torch.zeros((t_len, n, b), dtype=torch.long)
-        logp_buf, val_buf = torch.zeros((t_len, n, b)), torch.zeros((t_len, n, b))
-        rew_buf, done_buf = torch.zeros((t_len, n, b)), torch.zeros((t_len, b))
+        obs_buf, act_buf, logp_buf, val_buf = self.obs_buf, self.act_buf, self.logp_buf, self.val_buf
         raw_sum, reps_sum = 0.0, 0.0
+        observe_reputations = self.env_config.observe_reputations
         for step in range(t_len):
-            obs = torch.from_numpy(self.next_obs).transpose(0, 1)  # (N, B, D)
+            obs_buf[step] = torch.from_numpy(self.next_obs).transpose(0, 1)  # (N, B, D)
             with torch.no_grad():
-                action, logp, _, value = self.agents.act(obs)
-            obs_buf[step], act_buf[step], logp_buf[step], val_buf[step] = obs, action, logp, value
+                log_probs = self.agents.log_probs(obs_buf[step])
+                action = sample_actions(log_probs)
+            if self.scripted.size:
+                self._put_scripted(action)
+            act_buf[step] = action
+            logp_buf[step] = log_probs.gather(-1, action.unsqueeze(-1)).squeeze(-1)
             result = self.env.step(action.T.numpy())
             out = result.outcome
             scaled = rescale_rewards(out.rewards, self.reputations, args.selfishness, args.transform)
-            rew_buf[step] = torch.from_numpy(scaled.T.astype(np.float32))
-            done_buf[step] = torch.from_numpy(result.done.astype(np.float32))
-            raw_sum += out.rewards.sum()
-            reps_sum += self.reputations.mean()
-            self.tracker.add(out.rewards, scaled, out.events)
+            self.rew_buf[step] = torch.from_numpy(scaled.T)
+            self.done_buf[step, 0] = torch.from_numpy(result.done)
+            raw_sum += float(out.rewards.sum())
+            reps_sum += float(self.reputations.mean())
+            self.tracker.add(out.rewards, scaled, out.events, out.items_taken)
             self.batch_events += out.events[self.coop_event]
+            self.next_obs = result.obs
             if result.done.any():
                 idx = np.flatnonzero(result.done)
                 record = self.tracker.finish(result.done, self.reputations)
                 self.batch_episodes += idx.size
                 if args.norm_period == "episode":
                     self._evaluate_reputations(idx, record)
-            self.env.set_reputations(self.reputations)
-            self.next_obs = self.env.observe()  # reputations may have changed
+                    self.env.set_reputations(self.reputations)
+                    if observe_reputations:  # the reset worlds' observations show the new verdicts
+                        self.next_obs = self.env.observe()
         self.global_step += self.batch_size
         if args.norm_period == "batch":
             self._evaluate_batch_reputations()
             self.env.set_reputations(self.reputations)
             self.next_obs = self.env.observe()
 
-        # ---- 2. Advantages: GAE per robot; an episode end (termination or time limit) is terminal
-        # because time-left is observed, so the value of the last step is zero either way.
+        # ---- 2. Advantages: GAE per robot. The values of the whole rollout are one batched forward
+        # of the critics (they do not steer the rollout), not T small ones.
         with torch.no_grad():
+            val_buf[:] = self.agents.value(obs_buf.transpose(0, 1).reshape(n, -1, self.env.obs_dim)).view(
+                n, t_len, -1).transpose(0, 1)
             next_value = self.agents.value(torch.from_numpy(self.next_obs).transpose(0, 1))
-            adv = torch.zeros_like(rew_buf)
-            last = torch.zeros((n, b))
-            for step in reversed(range(t_len)):
-                nonterminal = 1.0 - done_buf[step]
-                nv = next_value if step == t_len - 1 else val_buf[step + 1]
-                delta = rew_buf[step] + args.gamma * nv * nonterminal - val_buf[step]
-                last = delta + args.gamma * args.gae_lambda * nonterminal * last
-                adv[step] = last
+            adv = compute_gae(self.rew_buf, val_buf, self.done_buf, next_value, args.gamma, args.gae_lambda)
             returns = adv + val_buf
 
-        # ---- 3. PPO update: robot-major flat batches (N, T*B, ...)
+        # ---- 3. PPO update: robot-major flat batches (N, T*B, ...), one gather per epoch
         flat = lambda x: x.transpose(0, 1).reshape(n, self.batch_size, *x.shape[3:])  # noqa: E731
-        b_obs, b_act, b_logp = flat(obs_buf), flat(act_buf), flat(logp_buf)
-        b_adv, b_ret, b_val = flat(adv), flat(returns), flat(val_buf)
+        batch = [flat(obs_buf), flat(act_buf), flat(logp_buf), flat(adv), flat(returns), flat(val_buf)]
         mb_size = self.batch_size // args.num_minibatches
-        params = list(self.agents.parameters())  # each with the robot (or copy) as its first dimension
-        stats = {"pg_loss": 0.0, "v_loss": 0.0, "entropy": 0.0, "approx_kl": 0.0, "clipfrac": 0.0}
+        weight = self.learner_weight  # scripted robots' losses count zero: their networks never move
+        totals = torch.zeros(5)
         for _ in range(args.update_epochs):
             perm = torch.randperm(self.batch_size)
+            b_obs, b_act, b_logp, b_adv, b_ret, b_val = (x[:, perm] for x in batch)
             for lo in range(0, self.batch_size, mb_size):
-                mb = perm[lo:lo + mb_size]
-                _, new_logp, entropy, new_value = self.agents.act(b_obs[:, mb], b_act[:, mb])
+                mb = slice(lo, lo + mb_size)
+                new_logp, entropy, new_value = self.agents.evaluate(b_obs[:, mb], b_act[:, mb])
                 log_ratio = new_logp - b_logp[:, mb]
                 ratio = log_ratio.exp()
-                with torch.no_grad():
-                    approx_kl = ((ratio - 1) - log_ratio).mean()
-                    clipfrac = ((ratio - 1.0).abs() > args.clip_coef).float().mean()
                 mb_adv = b_adv[:, mb]
                 if args.norm_adv:
                     mb_adv = (mb_adv - mb_adv.mean(1, keepdim=True)) / (mb_adv.std(1, keepdim=True) + 1e-8)
@@ -411,68 +526,75 @@ class Trainer:
                     v_loss = 0.5 * ((new_value - b_ret[:, mb]) ** 2).mean(1)
                 ent = entropy.mean(1)
                 # Summing per-robot losses keeps each robot's gradient its own.
-                loss = (pg_loss - args.ent_coef * ent + args.vf_coef * v_loss).sum()
+                loss = (weight * (pg_loss - args.ent_coef * ent + args.vf_coef * v_loss)).sum()
                 self.optimizer.zero_grad()
                 loss.backward()
-                clip_grad_norm_per_robot(params, args.max_grad_norm)
+                self.agents.clip_grad_norm_per_robot(args.max_grad_norm)
                 self.optimizer.step()
-                for key, val in (("pg_loss", pg_loss), ("v_loss", v_loss), ("entropy", ent),
-                                 ("approx_kl", approx_kl), ("clipfrac", clipfrac)):
-                    stats[key] += float(val.detach().mean()) / (args.update_epochs * args.num_minibatches)
+                with torch.no_grad():
+                    approx_kl = ((ratio - 1) - log_ratio).mean(1)
+                    clipfrac = ((ratio - 1.0).abs() > args.clip_coef).float().mean(1)
+                    per_robot = torch.stack([pg_loss, v_loss, ent, approx_kl, clipfrac])  # (5, N)
+                    totals += (per_robot * weight).sum(1) / weight.sum()
+        stats = dict(zip(("pg_loss", "v_loss", "entropy", "approx_kl", "clipfrac"),
+                         (totals / (args.update_epochs * args.num_minibatches)).tolist()))
 
         # ---- 4. Metrics
         self.iteration += 1
         metrics = {"iteration": float(self.iteration), "global_step": float(self.global_step)}
-        summary = summarize(self.tracker.finished, self.num_items, self.coop_event)
+        summary = summarize(self.tracker.finished, self.num_items, self.coop_event, self.learners)
         if not summary:  # no episode ended this iteration (rollouts shorter than episodes)
-            summary = dict.fromkeys(summarize(self._dummy_records(), self.num_items, self.coop_event), math.nan)
+            summary = dict.fromkeys(summarize(self._dummy_records(), self.num_items, self.coop_event,
+                                              self.learners), math.nan)
         metrics.update(summary)
         self.tracker.finished.clear()
         metrics["step_reward"] = raw_sum / (self.batch_size * n)
         metrics["reputation_in_force"] = reps_sum / t_len
         metrics.update(stats)
         metrics["lr"] = self.optimizer.param_groups[0]["lr"]
-        if hasattr(self.norm, "stats"):  # the LLM norm: cost and reliability of the evaluator
-            llm = self.norm.stats()
-            for key in LLM_METRICS:
-                metrics[f"llm_{key}"] = float(llm.get(key, 0.0))
+        metrics.update({f"{self.norm.name}_{k}": float(v) for k, v in self.norm.stats().items()})
         metrics["sps"] = self.batch_size / (time.perf_counter() - start)
         return metrics
 
     def _dummy_records(self) -> list[dict]:
         n = self.env_config.num_robots
         z = np.zeros((1, n))
-        return [{"raw": z, "scaled": z, "events": {k: z for k in self.env.game.event_names},
-                 "length": np.zeros(1), "reputations": z}]
+        return [{"raw": z, "scaled": z, "events": {k: z for k in self.game.event_names},
+                 "taken": np.zeros(1), "length": np.zeros(1), "reputations": z}]
 
-    # --- checkpoints ---------------------------------------------------------------
+    # --- checkpoints: tensors and plain data only (loadable with torch.load(weights_only=True)) -----
     def state_dict(self) -> dict:
-        s = self.env.state
+        s, tr = self.env.state, self.tracker
+        tensor = lambda a: torch.from_numpy(np.ascontiguousarray(a))  # noqa: E731
         return {"args": asdict(self.args), "env_config": asdict(self.env_config),
                 "agents": self.agents.state_dict(), "optimizer": self.optimizer.state_dict(),
                 "iteration": self.iteration, "global_step": self.global_step,
                 "torch_rng": torch.get_rng_state(), "env_rng": self.env.rng.bit_generator.state,
-                "rep_rng": self.rep_rng.bit_generator.state,
-                "game_state": {k: getattr(s, k).copy() for k in ("robot_cells", "item_cells", "item_alive", "steps")},
-                "reputations": self.reputations.copy(), "next_obs": self.next_obs.copy(),
-                "tracker": {"raw": self.tracker.raw, "scaled": self.tracker.scaled,
-                            "events": self.tracker.events, "length": self.tracker.length},
-                "batch_events": self.batch_events, "batch_episodes": self.batch_episodes}
+                "rep_rng": self.rep_rng.bit_generator.state, "script_rng": self.script_rng.bit_generator.state,
+                "norm": self.norm.state_dict(),
+                "game_state": {k: tensor(getattr(s, k)) for k in ("robot_cells", "item_cells", "item_alive", "steps")},
+                "reputations": tensor(self.reputations), "next_obs": tensor(self.next_obs),
+                "tracker": {"raw": tensor(tr.raw), "scaled": tensor(tr.scaled), "taken": tensor(tr.taken),
+                            "length": tensor(tr.length), "events": {k: tensor(v) for k, v in tr.events.items()}},
+                "batch_events": tensor(self.batch_events), "batch_episodes": self.batch_episodes}
 
     def load_state_dict(self, state: dict) -> None:
+        array = lambda x: x.numpy().copy()  # noqa: E731
         self.agents.load_state_dict(state["agents"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.iteration, self.global_step = state["iteration"], state["global_step"]
         torch.set_rng_state(state["torch_rng"])
         self.env.rng.bit_generator.state = state["env_rng"]
         self.rep_rng.bit_generator.state = state["rep_rng"]
+        self.script_rng.bit_generator.state = state["script_rng"]
+        self.norm.load_state_dict(state["norm"])
         for k, v in state["game_state"].items():
-            setattr(self.env.state, k, v.copy())
-        self.reputations = state["reputations"].copy()
+            setattr(self.env.state, k, array(v))
+        self.reputations = array(state["reputations"])
         self.env.set_reputations(self.reputations)
-        self.next_obs = state["next_obs"].copy()
-        for k in ("raw", "scaled", "length"):
-            setattr(self.tracker, k, state["tracker"][k].copy())
-        self.tracker.events = {k: v.copy() for k, v in state["tracker"]["events"].items()}
-        self.batch_events = state["batch_events"].copy()
+        self.next_obs = array(state["next_obs"])
+        for k in ("raw", "scaled", "taken", "length"):
+            setattr(self.tracker, k, array(state["tracker"][k]))
+        self.tracker.events = {k: array(v) for k, v in state["tracker"]["events"].items()}
+        self.batch_events = array(state["batch_events"])
         self.batch_episodes = state["batch_episodes"]

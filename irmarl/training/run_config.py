@@ -9,9 +9,10 @@ game's fields (irmarl.games.config) in an ``[env]`` table::
     [env]
     cost = 1.5
 
+and, for the ``llm`` norm, the evaluator's fields in an ``[llm]`` table.
 Overrides use the same names: ``--seed 3``, ``--total_steps 1e5``,
-``--env.cost 2``. Unknown keys and bad values fail before training starts,
-with the key named.
+``--env.cost 2``, ``--scripted_robots 2,3``. Unknown keys and bad values fail
+before training starts, with the key named.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import tomllib
 import typing
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -29,9 +31,22 @@ from irmarl.training.ippo import Args
 from irmarl.ir.llm.config import LLMConfig
 
 
+@dataclass
+class RunConfig:
+    """Everything one training run is configured by: the trainer's hyperparameters, the world, and
+    the LLM evaluator's settings (used only by ``norm = "llm"``; the trainer never sees them)."""
+
+    args: Args
+    env: WorldConfig
+    llm: LLMConfig = dataclasses.field(default_factory=LLMConfig)
+
+
 def _coerce(key: str, value: Any, kind: type) -> Any:
     """Turn a TOML or command-line value into the field's declared type."""
     try:
+        if typing.get_origin(kind) is list:  # list[int]: a TOML array, or "2,3" / "" on the command line
+            items = value if isinstance(value, list) else [v for v in str(value).strip("[]").split(",") if v.strip()]
+            return [_coerce(key, v.strip() if isinstance(v, str) else v, typing.get_args(kind)[0]) for v in items]
         if kind is bool:
             if isinstance(value, bool):
                 return value
@@ -84,8 +99,8 @@ def parse_overrides(tokens: list[str]) -> dict[str, str]:
     return out
 
 
-def build_run_config(data: dict[str, Any], overrides: dict[str, str] | None = None) -> tuple[Args, WorldConfig]:
-    """Validated (Args, game config) from a parsed TOML dict and string overrides."""
+def build_run_config(data: dict[str, Any], overrides: dict[str, str] | None = None) -> RunConfig:
+    """A validated :class:`RunConfig` from a parsed TOML dict and string overrides."""
     data = dict(data)
     env_table = dict(data.pop("env", {}) or {})
     llm_table = dict(data.pop("llm", {}) or {})
@@ -97,7 +112,6 @@ def build_run_config(data: dict[str, Any], overrides: dict[str, str] | None = No
         else:
             data[key] = value
     arg_types = _fields(Args)
-    arg_types.pop("llm")
     for key in data:
         if key not in arg_types:
             raise ConfigError(key, f"unknown training key; known: {sorted(arg_types)}, [env] and [llm] fields")
@@ -110,7 +124,7 @@ def build_run_config(data: dict[str, Any], overrides: dict[str, str] | None = No
     except ConfigError as err:
         field = err.field if err.field.startswith("llm.") else f"llm.{err.field}"
         raise ConfigError(field, str(err).split(": ", 1)[1]) from None
-    args = Args(**{k: _coerce(k, v, arg_types[k]) for k, v in data.items()}, llm=llm)
+    args = Args(**{k: _coerce(k, v, arg_types[k]) for k, v in data.items()})
     args.game = game_name(args.game)
     args.validate()
     env_cls = type(make_config(args.game))
@@ -122,10 +136,11 @@ def build_run_config(data: dict[str, Any], overrides: dict[str, str] | None = No
         env = make_config(args.game, **{k: _coerce(k, v, env_types[k]) for k, v in env_table.items()})
     except ConfigError as err:
         raise ConfigError(f"env.{err.field}", str(err).split(": ", 1)[1]) from None
-    return args, env
+    args.validate(env.num_robots)
+    return RunConfig(args, env, llm)
 
 
-def load_run_config(path: str | Path, overrides: list[str] | None = None) -> tuple[Args, WorldConfig]:
+def load_run_config(path: str | Path, overrides: list[str] | None = None) -> RunConfig:
     path = Path(path)
     if not path.is_file():
         raise ConfigError("config", f"no such file: {path}")
@@ -136,7 +151,9 @@ def load_run_config(path: str | Path, overrides: list[str] | None = None) -> tup
     return build_run_config(data, parse_overrides(overrides or []))
 
 
-def dump_run_config(args: Args, env: WorldConfig) -> str:
+def dump_run_config(args: Args, env: WorldConfig, llm: LLMConfig | None = None) -> str:
     """The resolved config as TOML (loads back to the same dataclasses)."""
-    fields = dataclasses.asdict(args)
-    return tomli_w.dumps({**fields, "llm": fields.pop("llm"), "env": dataclasses.asdict(env)})
+    tables = {"env": dataclasses.asdict(env)}
+    if args.norm == "llm":
+        tables["llm"] = dataclasses.asdict(llm if llm is not None else LLMConfig())
+    return tomli_w.dumps({**dataclasses.asdict(args), **tables})

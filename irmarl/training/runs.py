@@ -14,19 +14,22 @@ import dataclasses
 import json
 import math
 from pathlib import Path
+from typing import Protocol, Sequence
 
 import numpy as np
 
-from irmarl.training.baselines import random_policy_metrics, theoretical_max_return
 from irmarl.games.config import ConfigError, WorldConfig
-from irmarl.training import checkpoint as checkpoint
-from irmarl.training.ippo import Args, Trainer
 from irmarl.ir import Norm
+from irmarl.ir.factory import make_norm
+from irmarl.ir.llm.config import LLMConfig
+from irmarl.training import checkpoint
+from irmarl.training.baselines import random_policy_metrics, theoretical_max_return
+from irmarl.training.ippo import Args, Trainer
 from irmarl.training.run_config import dump_run_config
 
 CHECKPOINT = "checkpoint.pt"
 METRICS = "metrics.csv"
-REASONS = "llm_reasons.jsonl"  # the LLM norm's last verdict and reason per robot, one line per iteration
+REASONS = "llm_reasons.jsonl"  # the norm's rationale (an LLM's reasons) per robot, one line per iteration
 # Differ between an interrupted and an uninterrupted run by design (wall clock).
 TIMING_KEYS = ("sps",)
 
@@ -60,13 +63,13 @@ def _truncate_metrics(path: Path, last_iteration: int) -> None:
     tmp.replace(path)
 
 
-def _log_reasons(path: Path, iteration: int, norm) -> None:
-    """Append the norm's last judged record: per robot its score, verdict source and reason."""
-    scores = np.asarray(getattr(norm, "last_scores", np.zeros((0, 0))))
-    sources = getattr(norm, "last_sources", [])
-    row = {"iteration": iteration, "reasons": list(norm.last_reasons[-1]),
-           "scores": [round(float(x), 4) for x in scores[-1]] if scores.size else [],
-           "source": sources[-1] if sources else ""}
+def _log_rationale(path: Path, iteration: int, norm: Norm) -> None:
+    """Append the norm's rationale for its last record: per robot its reason and score, and the source."""
+    why = norm.rationale()
+    if why is None:
+        return
+    row = {"iteration": iteration, "reasons": why.reasons, "scores": [round(s, 4) for s in why.scores],
+           "source": why.source}
     with open(path, "a") as fh:
         fh.write(json.dumps(row) + "\n")
 
@@ -78,25 +81,61 @@ def _truncate_reasons(path: Path, last_iteration: int) -> None:
         path.write_text("".join(f"{line}\n" for line in keep))
 
 
-def _make_norm(args: Args, out: Path) -> Norm | None:
-    """The LLM norm when asked for (its response cache lives in the run directory by default)."""
-    if args.norm != "llm":
-        return None
-    from irmarl.ir.llm import make_llm_norm
+def build_norm(args: Args, env_config: WorldConfig, llm: LLMConfig | None, out: Path) -> Norm:
+    """The run's norm (irmarl.ir.factory); an LLM norm keeps its response cache in the run directory
+    unless the config names one, and its prompts state the run's payoffs."""
+    if llm is not None and not llm.cache_dir:
+        llm = dataclasses.replace(llm, cache_dir=str(out / "llm_cache"))
+    return make_norm(args.norm, args.norm_threshold, seed=args.seed, placebo_rate=args.placebo_rate,
+                     llm=llm, context=dataclasses.asdict(env_config))
 
-    cfg = args.llm if args.llm.cache_dir else dataclasses.replace(args.llm, cache_dir=str(out / "llm_cache"))
-    return make_llm_norm(cfg, fallback_threshold=args.norm_threshold)
+
+class TrainingCallback(Protocol):
+    """What :func:`train` calls besides writing the run: progress displays, recorders (irmarl.viz)."""
+
+    def on_start(self, trainer: Trainer, out: Path) -> None: ...
+
+    def on_iteration(self, trainer: Trainer, metrics: dict[str, float]) -> None: ...
+
+    def on_end(self, trainer: Trainer) -> None: ...
 
 
-def train(args: Args, env_config: WorldConfig, resume: bool = False, norm: Norm | None = None) -> Path:
-    """Train (or resume) one run; returns its directory."""
+class ProgressBar:
+    """A tqdm bar of iterations with the latest return, reputation and cooperation."""
+
+    def on_start(self, trainer: Trainer, out: Path) -> None:
+        from tqdm import tqdm
+
+        args = trainer.args
+        self.bar = tqdm(total=trainer.num_iterations, initial=trainer.iteration, desc=f"{args.name} seed{args.seed}",
+                        unit="it")
+
+    def on_iteration(self, trainer: Trainer, metrics: dict[str, float]) -> None:
+        self.bar.update(1)
+        self.bar.set_postfix(ret=f"{metrics.get('return', math.nan):.2f}",
+                             rep=f"{metrics['reputation_in_force']:.2f}",
+                             coop=f"{metrics.get('coop_per_episode', math.nan):.2f}")
+
+    def on_end(self, trainer: Trainer) -> None:
+        self.bar.close()
+
+
+def train(args: Args, env_config: WorldConfig, *, llm: LLMConfig | None = None, resume: bool = False,
+          norm: Norm | None = None, callbacks: Sequence[TrainingCallback] = ()) -> Path:
+    """Train (or resume) one run; returns its directory.
+
+    ``norm`` overrides the run's own (built from ``args`` and ``llm`` otherwise; then
+    it is closed at the end). ``callbacks`` see the start, every iteration and the end;
+    a progress bar is added unless ``args.quiet``.
+    """
     out = run_dir(args)
     ckpt, metrics_path = out / CHECKPOINT, out / METRICS
     if not resume and (ckpt.exists() or metrics_path.exists()):
         raise ConfigError("name", f"{out} already holds a run; pass --resume to continue it "
                           "or choose another --name / --seed (nothing was overwritten)")
     out.mkdir(parents=True, exist_ok=True)
-    trainer = Trainer(args, env_config, norm if norm is not None else _make_norm(args, out))
+    own_norm = norm is None
+    trainer = Trainer(args, env_config, build_norm(args, env_config, llm, out) if own_norm else norm)
     if resume:
         if ckpt.exists():
             state = load_checkpoint(ckpt)
@@ -109,55 +148,45 @@ def train(args: Args, env_config: WorldConfig, resume: bool = False, norm: Norm 
         # first one) are recomputed, so drop them.
         _truncate_metrics(metrics_path, trainer.iteration)
         _truncate_reasons(out / REASONS, trainer.iteration)
-    (out / "config.toml").write_text(dump_run_config(args, env_config))
-    viz = None
-    if args.rerun != "off":  # needs the rerun extra; see irmarl.viz.record.TrainingRecorder
-        from irmarl.viz.record import TrainingRecorder
-
-        viz = TrainingRecorder(args, env_config, out, start_iteration=trainer.iteration)
-
-    from tqdm import tqdm
-
-    bar = tqdm(total=trainer.num_iterations, initial=trainer.iteration, disable=args.quiet,
-               desc=f"{args.name} seed{args.seed}", unit="it")
+    (out / "config.toml").write_text(dump_run_config(args, env_config, llm))
+    llm_state = dataclasses.asdict(llm) if llm is not None and args.norm == "llm" else None
+    callbacks = [*([] if args.quiet else [ProgressBar()]), *callbacks]
+    for cb in callbacks:
+        cb.on_start(trainer, out)
     write_header = not metrics_path.exists() or metrics_path.stat().st_size == 0
-    with open(metrics_path, "a", newline="") as fh:
-        writer = None
-        while trainer.iteration < trainer.num_iterations:
-            metrics = trainer.iterate()
-            if writer is None:
-                writer = csv.DictWriter(fh, fieldnames=list(metrics))
-                if write_header:
-                    writer.writeheader()
-            writer.writerow(metrics)
-            fh.flush()
-            if getattr(trainer.norm, "last_reasons", None):
-                _log_reasons(out / REASONS, trainer.iteration, trainer.norm)
-            if viz is not None:
-                viz.on_iteration(trainer, metrics)
-            last = trainer.iteration == trainer.num_iterations
-            if last or trainer.iteration % args.checkpoint_every == 0:
-                checkpoint.save(trainer.state_dict(), ckpt)
-            bar.update(1)
-            bar.set_postfix(ret=f"{metrics.get('return', math.nan):.2f}",
-                            rep=f"{metrics['reputation_in_force']:.2f}",
-                            coop=f"{metrics.get('coop_per_episode', math.nan):.2f}")
-    bar.close()
-    if viz is not None:
-        viz.close()
-    if norm is None and hasattr(trainer.norm, "close"):  # the LLM norm's server, if this run started it
-        trainer.norm.close()
+    try:
+        with open(metrics_path, "a", newline="") as fh:
+            writer = None
+            while trainer.iteration < trainer.num_iterations:
+                metrics = trainer.iterate()
+                if writer is None:
+                    writer = csv.DictWriter(fh, fieldnames=list(metrics))
+                    if write_header:
+                        writer.writeheader()
+                writer.writerow(metrics)
+                fh.flush()
+                _log_rationale(out / REASONS, trainer.iteration, trainer.norm)
+                last = trainer.iteration == trainer.num_iterations
+                if last or trainer.iteration % args.checkpoint_every == 0:
+                    checkpoint.save({**trainer.state_dict(), "llm": llm_state}, ckpt)
+                for cb in callbacks:
+                    cb.on_iteration(trainer, metrics)
+    finally:
+        for cb in callbacks:
+            cb.on_end(trainer)
+        if own_norm:
+            trainer.norm.close()  # e.g. the LLM server this run started
     plot_curves(out, env_config)
     return out
 
 
-def train_job(config: str | Path, argv: list[str]) -> Path:
+def train_job(config: str | Path, argv: list[str], callbacks: Sequence[TrainingCallback] = ()) -> Path:
     """Train one config (with ``--key value`` overrides) to the end, resuming whatever an
     earlier attempt of the same run left; a finished run returns at once. For sweeps."""
     from irmarl.training.run_config import load_run_config
 
-    args, env = load_run_config(config, argv)
-    return train(args, env, resume=run_dir(args).exists())
+    cfg = load_run_config(config, argv)
+    return train(cfg.args, cfg.env, llm=cfg.llm, resume=run_dir(cfg.args).exists(), callbacks=callbacks)
 
 
 def load_checkpoint(path: str | Path) -> dict:

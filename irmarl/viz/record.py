@@ -6,8 +6,9 @@
 
 :func:`irmarl.training.evaluate.run_episodes` is the episode loop that ``irmarl eval``
 scores too (so ``irmarl record`` shows the episodes ``irmarl eval`` scores), with
-an optional :class:`irmarl.viz.rerun_log.EpisodeRecorder` that only observes. :class:`TrainingRecorder` is what ``irmarl train --rerun ...``
-hooks into the training loop.
+an optional :class:`irmarl.viz.rerun_log.EpisodeRecorder` that only observes. :class:`TrainingRecorder`
+is the training callback (:class:`irmarl.training.runs.TrainingCallback`) that ``irmarl train --rerun ...``
+hands to training: training itself imports nothing from here.
 """
 
 from __future__ import annotations
@@ -18,26 +19,23 @@ import os
 import shutil
 import subprocess
 import sys
-import warnings
 from pathlib import Path
 
 import numpy as np
 
 import irmarl
-from irmarl.games.config import ConfigError, WorldConfig, game_name, make_config
-from irmarl.training.evaluate import default_norm, run_episodes
+from irmarl.games.config import ConfigError, game_name, make_config
 from irmarl.ir import Norm
+from irmarl.training.evaluate import TrainedPolicy, default_norm, run_episodes
 
 
 # ---------------------------------------------------------------------------
 # Training hook
 # ---------------------------------------------------------------------------
-def _live_policy(agents):
+def _live_policy(trainer):
     """The trainer's current actors as an evaluate()-style policy (no copy, no torch RNG use)."""
-    from irmarl.training.evaluate import TrainedPolicy
-
     policy = TrainedPolicy.__new__(TrainedPolicy)
-    policy.agents = agents
+    policy.args, policy.agents = trainer.args, trainer.agents
     return policy
 
 
@@ -51,9 +49,11 @@ class TrainingRecorder:
     With ``connect`` the viewer or server is at ``$IRMARL_RERUN_URL`` (default rerun's
     ``rerun+http://127.0.0.1:9876/proxy``)."""
 
-    def __init__(self, args, env_config: WorldConfig, out_dir: str | Path, start_iteration: int = 0):
+    def on_start(self, trainer, out_dir: Path) -> None:
         from irmarl.viz.rerun_log import RerunRecorder
 
+        args, env_config = trainer.args, trainer.env_config
+        start_iteration = trainer.iteration
         self.args, self.env_config = args, env_config
         path = None
         if args.rerun == "save":
@@ -77,23 +77,25 @@ class TrainingRecorder:
         it = trainer.iteration
         self.recorder.set_iteration(it)
         self.recorder.log_iteration(it, metrics)
-        reasons = getattr(trainer.norm, "last_reasons", None)
-        if reasons is not None and repr(reasons) != self._last_reasons:
-            self._last_reasons = repr(reasons)
-            from irmarl.viz.rerun_log import _reason_of
-
-            for i in range(self.env_config.num_robots):
-                reason = _reason_of(reasons, i, f"robot_{i}")
+        why = trainer.norm.rationale()
+        if why is not None and repr(why.reasons) != self._last_reasons:
+            self._last_reasons = repr(why.reasons)
+            for i, reason in enumerate(why.reasons):
                 if reason:
                     self.recorder.log_text(f"robot_{i} norm rationale (training): {reason}", "DEBUG")
         if it % self.args.rerun_eval_every == 0 or it == trainer.num_iterations:
-            run_episodes(_live_policy(trainer.agents), self.env_config, self.args, episodes=1,
+            run_episodes(_live_policy(trainer), self.env_config, self.args, episodes=1,
                          seed=self.args.seed * 1_000_003 + it, recorder=self.recorder,
                          reputations=trainer.reputations[0], env=self.env, norm=self.norm)
 
-    def close(self) -> None:
+    def on_end(self, trainer) -> None:
         self.env.close()
         self.recorder.close()
+
+
+def training_callbacks(args) -> list:
+    """The callbacks ``args.rerun`` asks for: a :class:`TrainingRecorder`, or none."""
+    return [] if args.rerun == "off" else [TrainingRecorder()]
 
 
 # ---------------------------------------------------------------------------
@@ -120,16 +122,17 @@ def _parse_env_overrides(items: list[str]) -> dict:
     return fields
 
 
-def _checkpoint_norm(args) -> Norm | None:
-    if args.norm != "llm":
+def _checkpoint_norm(state: dict) -> Norm | None:
+    """The LLM norm a checkpoint's run was trained with, with the run's settings and payoffs, for the
+    recording's reputations (None for the rule norms: run_episodes builds those itself). Where the
+    model cannot answer, the LLM norm falls back to the threshold rule and counts it."""
+    if state["args"]["norm"] != "llm":
         return None
-    try:
-        from irmarl.training.runs import _make_norm
+    from irmarl.ir.factory import make_norm
+    from irmarl.ir.llm.config import LLMConfig
 
-        return _make_norm(args)
-    except Exception as err:  # the LLM extra is optional
-        warnings.warn(f"LLM norm unavailable ({err}); reputations evolve by the threshold norm instead")
-        return None
+    llm = LLMConfig(**state["llm"]) if state.get("llm") else LLMConfig()
+    return make_norm("llm", state["args"]["norm_threshold"], llm=llm, context=state["env_config"])
 
 
 def record_main(argv: list[str]) -> int:
@@ -165,15 +168,20 @@ def record_main(argv: list[str]) -> int:
     else:
         if a.env:
             parser.error("--env applies to --random only (a checkpoint fixes its world)")
-        from irmarl.training.evaluate import TrainedPolicy
+        from irmarl.training import checkpoint
 
-        policy = TrainedPolicy.load(a.checkpoint)
+        state = checkpoint.load(a.checkpoint)
+        policy = TrainedPolicy(state)
         env_config, args, label = policy.env_config, policy.args, Path(a.checkpoint).parent.name
-        norm = _checkpoint_norm(args)
+        norm = _checkpoint_norm(state)
     name = f"{game_name(args.game)} {label} {a.backend} seed{a.seed}"
-    with RerunRecorder("save", a.out, application_id="irmarl", recording_name=name, frames=a.frames) as rec:
-        traces = run_episodes(policy, env_config, args, backend=a.backend, episodes=a.episodes, seed=a.seed,
-                              greedy=a.greedy, recorder=rec, frames=a.frames, norm=norm)
+    try:
+        with RerunRecorder("save", a.out, application_id="irmarl", recording_name=name, frames=a.frames) as rec:
+            traces = run_episodes(policy, env_config, args, backend=a.backend, episodes=a.episodes, seed=a.seed,
+                                  greedy=a.greedy, recorder=rec, frames=a.frames, norm=norm)
+    finally:
+        if norm is not None:
+            norm.close()
     steps = sum(len(t.actions) for t in traces)
     mean = float(np.mean([t.rewards.sum(0).mean() for t in traces]))
     print(f"wrote {a.out}: {len(traces)} episode(s), {steps} steps, mean return per robot {mean:.2f}\n"

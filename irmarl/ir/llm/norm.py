@@ -24,7 +24,7 @@ from irmarl.ir.llm.cache import ResponseCache, cache_key
 from irmarl.ir.llm.config import LLMConfig
 from irmarl.ir.llm.parse import (ParseError, content_from_response, parse_generate, parse_robot_answer,
                               top_logprobs_from_response, yes_probability)
-from irmarl.ir.norms import Interactions, ThresholdNorm
+from irmarl.ir.norms import Interactions, Norm, Rationale, ThresholdNorm
 
 log = logging.getLogger("irmarl.ir.llm")
 ERROR_KINDS = ("timeout", "http", "connection", "malformed", "invalid", "unavailable", "config", "other")
@@ -49,16 +49,22 @@ def make_backend(cfg: LLMConfig) -> Backend:
     return EmbeddedBackend(cfg.model, cfg.threads, cfg.context, cfg.startup_timeout_s)
 
 
-class LLMNorm:
+class LLMNorm(Norm):
     """Reputations from a language model; see the module docstring and docs/llm.md.
 
     ``fallback_threshold`` is the norm's act threshold: the rule the prompt states (unless
     ``cfg.norm_text`` replaces it) and the threshold of the fallback ``ThresholdNorm``.
+    ``context`` holds facts every prompt states (the run's payoffs, keys as in
+    irmarl.games.config); a record's own ``Interactions.extra`` overrides them.
     """
 
-    def __init__(self, cfg: LLMConfig, fallback_threshold: float = 1.0, backend: Backend | None = None):
+    name = "llm"
+
+    def __init__(self, cfg: LLMConfig, fallback_threshold: float = 1.0, backend: Backend | None = None,
+                 context: dict | None = None):
         cfg.validate()
         self.cfg = cfg
+        self.context = dict(context or {})
         self.act_threshold = float(fallback_threshold)
         self.fallback = ThresholdNorm(self.act_threshold)
         self.backend = backend if backend is not None else make_backend(cfg)
@@ -87,18 +93,19 @@ class LLMNorm:
         returns = np.asarray(data.returns, np.float64) if data.returns is not None else np.zeros_like(coop)
         episodes = np.asarray(data.episodes, np.float64).reshape(e)
         events = {k: np.asarray(v, np.float64) for k, v in data.events.items()}
+        extra = {**self.context, **data.extra}
         if self.cfg.every_k_episodes == 0:
             out = np.zeros((e, n), np.float32)
             scores = np.zeros((e, n), np.float32)
             reasons, sources = [], []
             for i in range(e):
                 out[i], scores[i], r, s = self._evaluate(data.game, coop[i], {k: v[i] for k, v in events.items()},
-                                              returns[i], episodes[i], previous[i], data.extra)
+                                                         returns[i], episodes[i], previous[i], extra)
                 reasons.append(r)
                 sources.append(s)
             self.last_reasons, self.last_sources, self.last_scores = reasons, sources, scores
             return out
-        return self._pooled(data, coop, events, returns, episodes, previous)
+        return self._pooled(data, coop, events, returns, episodes, previous, extra)
 
     def stats(self) -> dict:
         """Counters for the metrics log (flat numbers)."""
@@ -113,10 +120,12 @@ class LLMNorm:
         out.update({f"errors_{k}": v for k, v in self._errors.items()})
         return out
 
-    @property
-    def reasons(self) -> list[str]:
-        """The last reasons per robot (of the last row judged)."""
-        return list(self.last_reasons[-1]) if self.last_reasons else []
+    def rationale(self) -> Rationale | None:
+        """Per robot, the reason, score and source of the last record judged."""
+        if not self.last_reasons:
+            return None
+        scores = [float(x) for x in self.last_scores[-1]] if self.last_scores.size else []
+        return Rationale(list(self.last_reasons[-1]), scores, self.last_sources[-1] if self.last_sources else "")
 
     def start(self) -> "LLMNorm":
         """Start the embedded server now instead of on the first evaluation."""
@@ -139,7 +148,7 @@ class LLMNorm:
         self.close()
 
     # --- pooling over k episodes ----------------------------------------------------
-    def _pooled(self, data, coop, events, returns, episodes, previous) -> np.ndarray:
+    def _pooled(self, data, coop, events, returns, episodes, previous, extra) -> np.ndarray:
         e, n = coop.shape
         pool = self._pool
         if pool is None or pool["coop"].shape[0] != n or pool["game"] != data.game \
@@ -158,7 +167,7 @@ class LLMNorm:
             return previous.astype(np.float32)
         self._pool = None
         rep, score, reasons, source = self._evaluate(data.game, pool["coop"], pool["events"], pool["returns"],
-                                                     pool["episodes"], previous.mean(0), data.extra)
+                                                     pool["episodes"], previous.mean(0), extra)
         self.last_reasons, self.last_sources = [list(reasons) for _ in range(e)], [source] * e
         self.last_scores = np.broadcast_to(score, (e, n)).astype(np.float32)
         return np.broadcast_to(rep, (e, n)).astype(np.float32)
@@ -312,6 +321,7 @@ class LLMNorm:
         raise last if last is not None else _Failed("unavailable", "no attempt made")
 
 
-def make_llm_norm(cfg: LLMConfig, fallback_threshold: float = 1.0) -> LLMNorm:
-    """The ``llm`` norm of a config; ``fallback_threshold`` is the act threshold (see :class:`LLMNorm`)."""
-    return LLMNorm(cfg, fallback_threshold)
+def make_llm_norm(cfg: LLMConfig, fallback_threshold: float = 1.0, context: dict | None = None) -> LLMNorm:
+    """The ``llm`` norm of a config; ``fallback_threshold`` is the act threshold and ``context`` the
+    facts its prompts state (see :class:`LLMNorm`)."""
+    return LLMNorm(cfg, fallback_threshold, context=context)

@@ -1,0 +1,207 @@
+"""Run many training jobs on the local cores with one progress display, surviving dead workers.
+
+Each job (a config and its ``--key value`` overrides) trains in its own process,
+``workers`` at a time; a finished run is skipped and a half-finished one resumes
+(:func:`irmarl.training.runs.train_job`). Workers report every iteration to the
+parent over a queue. The parent shows one display: runs done out of total,
+environment steps done out of total with the rate and an ETA, the latest mean
+return of each arm, and a line per run as it finishes. On a terminal the status
+line is redrawn in place; in a pipe or a CI log it is printed as a plain line
+every ``interval`` seconds. A worker that dies is reported with its arm and seed
+and the other jobs go on.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import queue
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TextIO
+
+from irmarl.training.run_config import load_run_config
+from irmarl.training.runs import run_dir
+
+
+@dataclass
+class Job:
+    """One training run: ``config`` (a TOML path) with ``argv`` overrides, shown as ``label`` seed ``seed``."""
+
+    label: str
+    seed: int
+    config: str
+    argv: list[str]
+
+    def run_dir(self) -> Path:
+        return run_dir(load_run_config(self.config, self.argv).args)
+
+    def total_steps(self) -> int:
+        args = load_run_config(self.config, self.argv).args
+        batch = args.num_envs * args.num_steps
+        return max(1, args.total_steps // batch) * batch
+
+
+@dataclass
+class JobResult:
+    job: Job
+    run_dir: Path | None
+    ok: bool
+    error: str = ""
+    wall_time_s: float = 0.0
+    final_return: float = math.nan
+
+
+class _Reporter:
+    """The training callback a worker uses: one message per iteration to the parent."""
+
+    def __init__(self, index: int, channel):
+        self.index, self.channel = index, channel
+
+    def on_start(self, trainer, out: Path) -> None:
+        self.channel.put(("start", self.index, trainer.global_step, trainer.num_iterations * trainer.batch_size))
+
+    def on_iteration(self, trainer, metrics: dict) -> None:
+        self.channel.put(("progress", self.index, trainer.global_step, metrics.get("return", math.nan)))
+
+    def on_end(self, trainer) -> None:
+        pass
+
+
+def _work(index: int, job: Job, channel) -> None:
+    from irmarl.training.runs import train_job
+
+    out = train_job(job.config, job.argv, callbacks=[_Reporter(index, channel)])
+    channel.put(("done", index, str(out)))
+
+
+@dataclass
+class _Status:
+    total_steps: int
+    steps: dict[int, int] = field(default_factory=dict)
+    last_return: dict[str, float] = field(default_factory=dict)
+    started: float = field(default_factory=time.perf_counter)
+    steps_at_start: int = 0
+
+    def done_steps(self) -> int:
+        return sum(self.steps.values())
+
+
+def _fmt_duration(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "?"
+    seconds = int(seconds)
+    return f"{seconds // 3600}h{seconds % 3600 // 60:02d}m" if seconds >= 3600 else f"{seconds // 60}m{seconds % 60:02d}s"
+
+
+class Display:
+    """The overall status: a redrawn line on a terminal, plain lines at an interval elsewhere."""
+
+    def __init__(self, title: str, stream: TextIO | None = None, interval: float = 30.0):
+        self.title, self.stream, self.interval = title, stream or sys.stdout, interval
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._last = -math.inf
+        self._width = 0
+
+    def status_line(self, status: _Status, done: int, total: int) -> str:
+        elapsed = time.perf_counter() - status.started
+        done_steps = status.done_steps()
+        rate = (done_steps - status.steps_at_start) / elapsed if elapsed > 0 else 0.0
+        eta = (status.total_steps - done_steps) / rate if rate > 0 else math.inf
+        arms = "  ".join(f"{k} {v:.2f}" for k, v in status.last_return.items() if math.isfinite(v))
+        return (f"[{self.title}] runs {done}/{total}  steps {done_steps / 1e6:.1f}M/{status.total_steps / 1e6:.1f}M"
+                f"  {rate / 1e3:.1f}k steps/s  ETA {_fmt_duration(eta)}" + (f"  | return {arms}" if arms else ""))
+
+    def update(self, status: _Status, done: int, total: int, force: bool = False) -> None:
+        now = time.perf_counter()
+        if self.tty:
+            if force or now - self._last >= 0.5:
+                line = self.status_line(status, done, total)
+                self.stream.write("\r" + line.ljust(self._width))
+                self._width = len(line)
+                self.stream.flush()
+                self._last = now
+        elif force or now - self._last >= self.interval:
+            self.stream.write(self.status_line(status, done, total) + "\n")
+            self.stream.flush()
+            self._last = now
+
+    def event(self, text: str) -> None:
+        if self.tty:
+            self.stream.write("\r" + " " * self._width + "\r")
+            self._width = 0
+        self.stream.write(text + "\n")
+        self.stream.flush()
+
+
+def run_jobs(jobs: list[Job], workers: int = 2, title: str = "train", stream: TextIO | None = None,
+             interval: float = 30.0) -> list[JobResult]:
+    """Train every job (``workers`` processes at a time); results in the order of ``jobs``."""
+    from irmarl.experiments.analysis import final_value
+
+    display = Display(title, stream, interval)
+    status = _Status(total_steps=sum(j.total_steps() for j in jobs))
+    ctx = mp.get_context("spawn")
+    channel = ctx.Queue()
+    pending = list(range(len(jobs)))
+    running: dict[int, tuple[mp.Process, float]] = {}
+    results: dict[int, JobResult] = {}
+    display.event(f"[{title}] {len(jobs)} runs, {status.total_steps / 1e6:.1f}M environment steps, "
+                  f"{workers} at a time")
+
+    def handle(message) -> None:
+        kind, index = message[0], message[1]
+        if kind == "start":
+            status.steps[index] = message[2]
+            status.steps_at_start += message[2]
+        elif kind == "progress":
+            status.steps[index] = message[2]
+            status.last_return[jobs[index].label] = message[3]
+        elif kind == "done":
+            process, started = running.pop(index)
+            process.join()
+            out = Path(message[2])
+            final = final_value(out)
+            results[index] = JobResult(jobs[index], out, True, wall_time_s=time.perf_counter() - started,
+                                       final_return=final)
+            status.steps[index] = jobs[index].total_steps()
+            display.event(f"[{title}] done {jobs[index].label} seed {jobs[index].seed}: final return "
+                          f"{final:.3f}, {_fmt_duration(results[index].wall_time_s)}")
+
+    while pending or running:
+        while pending and len(running) < workers:
+            index = pending.pop(0)
+            process = ctx.Process(target=_work, args=(index, jobs[index], channel), daemon=True)
+            process.start()
+            running[index] = (process, time.perf_counter())
+        try:
+            handle(channel.get(timeout=0.5))
+            while True:
+                handle(channel.get_nowait())
+        except queue.Empty:
+            pass
+        for index, (process, started) in list(running.items()):
+            if not process.is_alive() and index not in results:
+                try:  # its last messages may still be in flight
+                    while True:
+                        handle(channel.get(timeout=0.2))
+                except queue.Empty:
+                    pass
+                if index in results:
+                    continue
+                running.pop(index)
+                job = jobs[index]
+                results[index] = JobResult(job, None, False, f"worker exited with code {process.exitcode}",
+                                           time.perf_counter() - started)
+                display.event(f"[{title}] FAILED {job.label} seed {job.seed}: worker exited with code "
+                              f"{process.exitcode} (rerun the command to resume it)")
+        display.update(status, len(results), len(jobs))
+    display.update(status, len(results), len(jobs), force=True)
+    if display.tty:
+        display.stream.write("\n")
+    failed = [r for r in results.values() if not r.ok]
+    display.event(f"[{title}] {len(jobs) - len(failed)}/{len(jobs)} runs ok in "
+                  f"{_fmt_duration(time.perf_counter() - status.started)}")
+    return [results[i] for i in range(len(jobs))]
