@@ -76,24 +76,27 @@ def _eval(argv: list[str]) -> int:
 
 
 def _reproduce(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="irmarl reproduce", description="Run one of the paper's experiments.")
-    parser.add_argument("experiment", choices=("fig2", "phase", "ssh"))
-    parser.add_argument("--out", default=None, help="output folder (default runs/<experiment>)")
-    parser.add_argument("--seeds", type=int, default=None)
-    parser.add_argument("--workers", type=int, default=2, help="parallel training processes")
-    parser.add_argument("--total_steps", type=int, default=None)
-    a = parser.parse_args(argv)
-    from irmarl.experiments import reproduce as reproduce
+    from irmarl.experiments import reproduce
 
-    out = a.out or f"runs/{a.experiment}"
-    if a.experiment == "phase":
-        summary = reproduce.phase(out, seeds=a.seeds or 2, workers=a.workers,
-                                  total_steps=a.total_steps or 1_000_000)
-    else:
-        extra = ["--total_steps", str(a.total_steps)] if a.total_steps else []
-        fn = reproduce.fig2 if a.experiment == "fig2" else reproduce.ssh
-        summary = fn(out, seeds=a.seeds or 5, workers=a.workers, overrides=extra)
-    print(json.dumps(summary, indent=2))
+    parser = argparse.ArgumentParser(prog="irmarl reproduce", description="Run one of the paper's experiments or "
+                                     "controls (resumable: rerun to continue); see irmarl.experiments.reproduce.")
+    parser.add_argument("experiment", choices=tuple(reproduce.EXPERIMENTS))
+    parser.add_argument("--out", default=None, help="output folder (default runs/<experiment>[-quick])")
+    parser.add_argument("--seeds", type=int, default=None, help="seeds per arm (default: the experiment's)")
+    parser.add_argument("--workers", type=int, default=2, help="parallel training processes")
+    parser.add_argument("--total_steps", type=int, default=None, help="environment steps per run")
+    parser.add_argument("--quick", action="store_true", help="a quick look: 2 seeds, a fifth of the budget, "
+                        "the figure labelled as reduced")
+    a = parser.parse_args(argv)
+    try:
+        summary = reproduce.reproduce(a.experiment, a.out, a.seeds, a.total_steps, a.workers, a.quick)
+    except reproduce.Failed as err:
+        print(f"irmarl reproduce: {err}", file=sys.stderr)
+        return 1
+    out = a.out or f"runs/{a.experiment}{'-quick' if a.quick else ''}"
+    print(f"figure and summary in {out}/ ({a.experiment}.png, {a.experiment}_summary.json)")
+    if "acceptance" in summary:
+        print(json.dumps(summary["acceptance"], indent=2))
     return 0
 
 

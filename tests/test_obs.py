@@ -58,3 +58,17 @@ def test_observations_in_bounds(observation):
             assert env.observation_space("robot_0").contains(o)
         if not env.agents:
             break
+
+
+def test_done_hunting_flags_with_a_prey_limit():
+    cfg = StagHuntConfig(num_robots=3, prey_per_robot=1)
+    plain = ObservationBuilder(StagHuntConfig(num_robots=3), ["hare"] * 4 + ["stag"] * 2)
+    build = ObservationBuilder(cfg, ["hare"] * 4 + ["stag"] * 2)
+    assert build.size == plain.size + 3
+    cells = np.array([[[0, 0], [1, 1], [2, 2]]])
+    items = np.zeros((1, 6, 2), np.int64)
+    obs = build(cells, items, np.ones((1, 6), bool), np.zeros(1), None, np.array([[0, 1, 0]]))
+    flags = obs[0, :, -3:]  # own flag first, then robots i+1, i+2
+    assert flags.tolist() == [[0, 1, 0], [1, 0, 0], [0, 0, 1]]
+    assert np.array_equal(obs[..., :plain.size], plain(cells, items, np.ones((1, 6), bool), np.zeros(1)))
+    assert build.reputation_slice() == plain.reputation_slice()

@@ -136,3 +136,75 @@ def test_hare_pays_its_catcher_only():
 def test_bad_actions_are_refused(bad):
     with pytest.raises(ValueError, match="actions"):
         check_actions(bad, (1, 1))
+
+
+# --- the stag-hunt dilemma variant: one prey per robot, lone hunters penalised -------------------------
+DILEMMA = dict(num_robots=3, height=5, width=5, num_hares=1, num_stags=1, hare_reward=3.0, stag_reward=10.0,
+               prey_per_robot=1, lone_hunter_penalty=1.0, max_steps=10)
+
+
+def dilemma_step(robots, hare, stag, catches=(0, 0, 0)):
+    game = StagHuntGame(StagHuntConfig(**DILEMMA))
+    s = state(robots, [hare, stag])
+    s.catches[:] = catches
+    return game, s, game.resolve(s, s.robot_cells.copy())
+
+
+def test_lone_hunter_pays_and_a_pair_shares_the_stag():
+    # robot 0 next to the stag alone: pays 1; robot 2 far away: nothing
+    _, s, out = dilemma_step([[2, 1], [0, 4], [4, 4]], hare=[0, 0], stag=[2, 2])
+    assert out.rewards[0].tolist() == [-1.0, 0.0, 0.0]
+    assert out.reward_terms["lone_hunter"][0].tolist() == [-1.0, 0.0, 0.0] and s.item_alive[0, 1]
+    # two robots in reach: caught, 5 each, no penalty
+    _, s, out = dilemma_step([[2, 1], [2, 3], [4, 4]], hare=[0, 0], stag=[2, 2])
+    assert out.rewards[0].tolist() == [5.0, 5.0, 0.0] and not s.item_alive[0, 1]
+    assert s.catches[0].tolist() == [1, 1, 0]
+
+
+def test_a_robot_that_took_its_prey_takes_and_hunts_nothing_more():
+    # robot 0 already caught its prey: it is on the hare and next to the stag, and counts for neither
+    _, s, out = dilemma_step([[2, 1], [2, 3], [0, 0]], hare=[2, 1], stag=[2, 2], catches=(1, 0, 0))
+    assert s.item_alive[0].tolist() == [True, True]
+    assert out.rewards[0].tolist() == [0.0, -1.0, 0.0]  # robot 1 is a lone hunter now
+    assert out.events["stags"].sum() == 0 and out.events["hares"].sum() == 0
+
+
+def test_on_a_hare_next_to_a_stag_takes_the_hare_only():
+    # robot 0 stands on the hare, in reach of the stag with robot 1: it takes the hare, robot 1 is alone
+    _, s, out = dilemma_step([[2, 1], [2, 3], [4, 4]], hare=[2, 1], stag=[2, 2])
+    assert out.rewards[0].tolist() == [3.0, -1.0, 0.0]
+    assert s.item_alive[0].tolist() == [False, True] and s.catches[0].tolist() == [1, 0, 0]
+
+
+def test_episode_ends_when_every_robot_took_its_prey():
+    game = StagHuntGame(StagHuntConfig(**{**DILEMMA, "num_robots": 2, "num_hares": 3}))
+    s = state([[0, 0], [4, 4]], [[0, 0], [4, 4], [2, 2], [3, 3]])
+    out = game.resolve(s, s.robot_cells.copy())  # both on a hare: both done, prey still left
+    assert s.item_alive[0].tolist() == [False, False, True, True]
+    assert out.terminated[0] and not out.truncated[0]
+
+
+def test_without_a_limit_the_stag_hunt_is_unchanged():
+    game = StagHuntGame(StagHuntConfig(num_robots=2, height=5, width=5, num_hares=1, num_stags=1))
+    s = state([[2, 1], [0, 0]], [[2, 1], [2, 2]])
+    out = game.resolve(s, s.robot_cells.copy())  # robot 0 takes the hare and is alone by the stag: no penalty
+    assert out.rewards[0].tolist() == [1.0, 0.0] and s.catches[0].tolist() == [0, 0]
+
+
+def test_dilemma_maximum_is_all_stags_in_pairs():
+    from irmarl.training.baselines import theoretical_max_return
+    from irmarl.training.run_config import load_run_config
+    from irmarl.resources import train_config
+
+    env = load_run_config(train_config("ssh_dilemma")).env
+    # 4 robots, 2 stags (10) and 4 hares (3), one prey each: 2 pairs on stags = 20; 1 stag + 2 hares = 16;
+    # 4 hares = 12. Best: 20 / 4 robots = 5 per robot.
+    assert theoretical_max_return(env) == 5.0
+
+
+def test_prey_limit_needs_global_observations():
+    from irmarl.games.config import ConfigError
+
+    with pytest.raises(ConfigError) as err:
+        StagHuntConfig(prey_per_robot=1, observation="local")
+    assert err.value.field == "prey_per_robot"

@@ -106,7 +106,8 @@ class GridRuntime:
 
     def observations(self) -> np.ndarray:
         s = self.state
-        return self.observe(s.robot_cells, s.item_cells, s.item_alive, s.steps, self.reputations[None])[0]
+        return self.observe(s.robot_cells, s.item_cells, s.item_alive, s.steps, self.reputations[None],
+                            s.catches)[0]
 
     def _choose(self) -> None:
         actions = self.policy(self.observations(), self.rng, self.greedy)

@@ -47,7 +47,7 @@ class BatchedGridEnv:
 
     def observe(self) -> np.ndarray:
         s = self.state
-        return self.observe_fn(s.robot_cells, s.item_cells, s.item_alive, s.steps, self.reputations)
+        return self.observe_fn(s.robot_cells, s.item_cells, s.item_alive, s.steps, self.reputations, s.catches)
 
     def set_reputations(self, reputations: np.ndarray) -> None:
         """Reputations shown in observations (when the config observes them), shape (B, N) or (N,)."""

@@ -172,7 +172,8 @@ class IRMarlEnv(ParallelEnv):
 
     def _observations(self) -> dict[str, np.ndarray]:
         s = self.state
-        obs = self._observe(s.robot_cells, s.item_cells, s.item_alive, s.steps, self.reputations[None])[0]
+        obs = self._observe(s.robot_cells, s.item_cells, s.item_alive, s.steps, self.reputations[None],
+                            s.catches)[0]
         return {a: obs[i] for i, a in enumerate(self.possible_agents) if a in self.agents}
 
     # --- rendering --------------------------------------------------------------------

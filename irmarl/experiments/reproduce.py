@@ -1,161 +1,349 @@
-"""The paper's experiments from one command: Figure 2, the c/b phase diagram, and SSH.
+"""The paper's experiments and this project's controls, one resumable command each.
 
-``irmarl reproduce fig2``   IPPO vs IR-PPO, 5 seeds each, on train/ssg_*.toml
-``irmarl reproduce phase``  final cooperation of both over c/b (picks the payoffs)
-``irmarl reproduce ssh``    the same comparison on the stag hunt
+``irmarl reproduce fig2``         IPPO vs IR-PPO, 5 seeds (the paper's Figure 2; the main job)
+``irmarl reproduce controls``     Figure 2's world with controls: willis, a placebo, the second reading
+                                  of eq. (1)-(2), all-bad starts; plus rows at c/b = 0.5 and 1.0
+``irmarl reproduce sparse``       the same arms where chance clears are rare (16 x 16)
+``irmarl reproduce freeriders``   k scripted free-riders among 4 robots, for selfish, willis, reputation
+``irmarl reproduce selfishness``  the baseline selfishness s swept for willis and both readings
+``irmarl reproduce ssh``          IPPO vs IR-PPO on the LASE-size stag hunt
+``irmarl reproduce ssh_dilemma``  IPPO, willis and IR-PPO on a stag hunt that is a real dilemma
+``irmarl reproduce phase``        final cooperation of IPPO and IR-PPO over c/b (picks the payoffs)
+``irmarl reproduce scale``        IPPO vs IR-PPO as the team grows (N = 4 ... 32)
 
-Seeds run in parallel processes (one torch thread each) to use every core.
+Every run is a run directory under ``<out>/<arm>/seed<k>/``; rerunning a command
+skips finished runs and resumes unfinished ones, then redraws the figure and the
+summary JSON (per-seed values, budget, wall time). ``--quick`` runs 2 seeds at a
+fifth of the budget into ``<out>-quick`` and labels the figure as reduced.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
-import multiprocessing as mp
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
-from irmarl.training.baselines import random_policy_metrics, theoretical_max_return
-from irmarl.games.config import WorldConfig
+from irmarl.experiments.analysis import dip, final_value, mean_std, plot_curves
+from irmarl.experiments.runner import Job, JobResult, run_jobs
 from irmarl.resources import train_config
+from irmarl.training.baselines import random_policy_metrics, theoretical_max_return
 from irmarl.training.run_config import load_run_config
-from irmarl.training.runs import METRICS, read_metrics, train_job
 
-FINAL_WINDOW = 10  # iterations averaged for a run's "final" value
-
-
-def _train_job(job: tuple[str, list[str]]) -> str:
-    return str(train_job(*job))
+RANDOM_EPISODES = 1024
+FINAL_KEYS = ("return", "taken_fraction", "reputation_in_force", "coop_per_episode", "learner_return",
+              "scripted_return", "learner_reputation", "scripted_reputation", "stag_hunters_per_episode",
+              "hares_per_episode", "episode_length")
 
 
-def run_jobs(jobs: list[tuple[str, list[str]]], workers: int) -> list[Path]:
-    """Train every (config, overrides) job, ``workers`` at a time; finished runs are resumed/skipped."""
-    if workers <= 1:
-        return [Path(_train_job(j)) for j in jobs]
-    with mp.get_context("spawn").Pool(workers) as pool:
-        return [Path(p) for p in pool.map(_train_job, jobs, chunksize=1)]
+@dataclass
+class Arm:
+    """One line of an experiment: a shipped config and the overrides that make the arm."""
+
+    label: str
+    config: str
+    overrides: list[str] = field(default_factory=list)
+
+    @property
+    def slug(self) -> str:
+        return "".join(c if c.isalnum() else "_" for c in self.label.lower()).strip("_")
 
 
-def final_value(out: Path, key: str = "return") -> float:
-    rows = read_metrics(out / METRICS)
-    values = [r[key] for r in rows[-FINAL_WINDOW:] if not math.isnan(r.get(key, math.nan))]
-    return float(np.mean(values)) if values else math.nan
+@dataclass
+class Budget:
+    """Seeds and environment steps per run (``None``: the config's own), and the parallel workers."""
+
+    seeds: int
+    total_steps: int | None
+    workers: int = 2
+    quick: bool = False
+
+    def argv(self, seed: int) -> list[str]:
+        steps = [] if self.total_steps is None else ["--total_steps", str(self.total_steps)]
+        return ["--seed", str(seed), "--quiet", "true", *steps]
+
+    def describe(self, arm: Arm) -> str:
+        steps = self.total_steps or load_run_config(train_config(arm.config), arm.overrides).args.total_steps
+        return f"{steps / 1e6:g} M steps x {self.seeds} seeds" + (" (reduced budget)" if self.quick else "")
 
 
-def plot_comparison(groups: dict[str, list[Path]], env_config: WorldConfig, path: Path, title: str,
-                    key: str = "return", random_return: float | None = None) -> Path:
-    """Mean (line) and std across seeds (shaded) of ``key`` against environment steps."""
+class Failed(RuntimeError):
+    """Some runs of an experiment failed (their arms and seeds are in the message)."""
+
+
+def train_arms(name: str, arms: list[Arm], out: Path, budget: Budget) -> dict[str, list[Path]]:
+    """Train every arm for ``budget.seeds`` seeds (resuming what exists); run directories per label."""
+    jobs = []
+    for arm in arms:
+        for seed in range(1, budget.seeds + 1):
+            argv = ["--runs_dir", str(out), "--name", arm.slug, *arm.overrides, *budget.argv(seed)]
+            jobs.append(Job(arm.label, seed, str(train_config(arm.config)), argv))
+    results = run_jobs(jobs, budget.workers, title=name)
+    failed = [r for r in results if not r.ok]
+    if failed:
+        raise Failed(f"{name}: {len(failed)} run(s) failed: " + ", ".join(
+            f"{r.job.label} seed {r.job.seed} ({r.error})" for r in failed) + "; rerun the command to resume")
+    groups: dict[str, list[Path]] = {}
+    for r in results:
+        groups.setdefault(r.job.label, []).append(r.run_dir)
+    return groups
+
+
+def finals(runs: list[Path], scale: float | None = None) -> dict:
+    """Per-seed final values of the usual metrics (and the dip analysis when ``scale`` is given)."""
+    out: dict = {"run_dirs": [str(r) for r in runs]}
+    for key in FINAL_KEYS:
+        values = [final_value(r, key) for r in runs]
+        if not all(math.isnan(v) for v in values):
+            mean, std = mean_std(values)
+            out[key] = {"per_seed": values, "mean": mean, "std": std}
+    if scale is not None:
+        out["dip"] = [dip(r, scale) for r in runs]
+    return out
+
+
+def _world(arm: Arm, overrides: list[str] = ()):
+    return load_run_config(train_config(arm.config), [*arm.overrides, *overrides]).env
+
+
+def _write(out: Path, name: str, summary: dict) -> dict:
+    (out / f"{name}_summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    return summary
+
+
+def _references(env) -> dict[str, float]:
+    rnd = random_policy_metrics(env, episodes=RANDOM_EPISODES)
+    return {"theoretical_max": theoretical_max_return(env), "random_return": rnd["return"],
+            "random_taken_fraction": rnd["taken_fraction"]}
+
+
+# ---------------------------------------------------------------------------
+# Figure 2 (the main job)
+# ---------------------------------------------------------------------------
+def fig2(out: Path, budget: Budget) -> dict:
+    start = time.perf_counter()
+    arms = [Arm("IPPO", "ssg_ippo"), Arm("IR-PPO", "ssg_irppo")]
+    groups = train_arms("fig2", arms, out, budget)
+    env = _world(arms[1])
+    refs = _references(env)
+    best = refs["theoretical_max"]
+    title = (f"SSG, 4 robots, 5 piles, 8x8, b = {env.benefit:g}, c = {env.cost:g} (public-goods regime: c > b), "
+             f"s = 1, threshold norm\n{budget.describe(arms[1])}")
+    plot_curves(groups, out / "fig2.png", title, refs={"theoretical max": best, "random policy": refs["random_return"]})
+    summary = {**refs, "budget": {"seeds": budget.seeds, "total_steps": budget.total_steps or 3_000_000,
+                                  "quick": budget.quick}}
+    for label, runs in groups.items():
+        summary[label] = finals(runs, best)
+        summary[label]["fraction_of_max"] = [v / best for v in summary[label]["return"]["per_seed"]]
+    ir, ip = summary["IR-PPO"], summary["IPPO"]
+    summary["acceptance"] = {
+        "irppo_mean_at_least_90pct_of_max": ir["return"]["mean"] >= 0.9 * best,
+        "irppo_every_seed_above_80pct": min(ir["fraction_of_max"]) > 0.8,
+        "ippo_below_random": ip["return"]["mean"] < refs["random_return"]}
+    summary["wall_time_s"] = time.perf_counter() - start
+    return _write(out, "fig2", summary)
+
+
+# ---------------------------------------------------------------------------
+# Controls: what reputations do beyond reward sharing
+# ---------------------------------------------------------------------------
+def control_arms(world: list[str], bad_starts: bool = True) -> list[Arm]:
+    """The arms of the controls, on the Figure 2 config (``world``: env overrides). The placebo arm is
+    added by :func:`run_controls` once the reputation arm's settled good rate is known."""
+    arms = [Arm("selfish", "ssg_irppo", ["--transform", "selfish", *world]),
+            Arm("willis", "ssg_irppo", ["--transform", "willis", *world]),
+            Arm("reputation", "ssg_irppo", [*world]),
+            Arm("reputation_linear", "ssg_irppo", ["--transform", "reputation_linear", *world])]
+    if bad_starts:
+        arms += [Arm("reputation, bad start", "ssg_irppo", ["--initial_reputation", "bad", *world]),
+                 Arm("reputation_linear, bad start", "ssg_irppo",
+                     ["--transform", "reputation_linear", "--initial_reputation", "bad", *world])]
+    return arms
+
+
+def run_controls(name: str, out: Path, budget: Budget, world: list[str], bad_starts: bool = True) -> dict:
+    """Train the control arms, then the placebo at the good rate the reputation arm settled at."""
+    arms = control_arms(world, bad_starts)
+    groups = train_arms(name, arms, out, budget)
+    rate = float(np.mean([final_value(r, "reputation_in_force") for r in groups["reputation"]]))
+    rate = round(rate, 3)  # part of the placebo's run name: stable across reruns
+    placebo = Arm("placebo", "ssg_irppo", ["--norm", "placebo", "--placebo_rate", f"{rate:g}", *world])
+    groups.update(train_arms(name, [placebo], out, budget))
+    env = _world(arms[0])
+    refs = _references(env)
+    result = {**refs, "placebo_rate": rate, "world": world, "arms": {}}
+    for arm in [*arms, placebo]:
+        result["arms"][arm.label] = {"overrides": arm.overrides, **finals(groups[arm.label], refs["theoretical_max"])}
+    result["groups"] = {k: [str(p) for p in v] for k, v in groups.items()}
+    return result
+
+
+def _controls_figure(result: dict, path: Path, title: str) -> None:
+    groups = {k: [Path(p) for p in v] for k, v in result["groups"].items()}
+    plot_curves(groups, path, title, refs={"theoretical max": result["theoretical_max"],
+                                            "random policy": result["random_return"]}, smooth=5)
+
+
+def controls(out: Path, budget: Budget, ratio_budget: Budget | None = None) -> dict:
+    """Figure 2's world (c/b = 1.5) with every control, and rows at c/b = 0.5 and 1.0 (true snowdrift)."""
+    start = time.perf_counter()
+    main = run_controls("controls", out, budget, [])
+    _controls_figure(main, out / "controls.png",
+                     f"Figure 2's world (c/b = 1.5: public-goods regime) with controls\n"
+                     f"{budget.describe(Arm('', 'ssg_irppo'))}, 5-iteration moving average")
+    ratio_budget = ratio_budget or budget
+    rows = {"1.5": main}
+    for ratio in (0.5, 1.0):
+        rows[f"{ratio:g}"] = run_controls(f"controls c/b={ratio:g}", out / f"cb{ratio:g}", ratio_budget,
+                                          ["--env.benefit", "1.0", "--env.cost", str(ratio)], bad_starts=False)
+    summary = {"budget": {"main": dataclasses.asdict(budget), "other_ratios": dataclasses.asdict(ratio_budget)},
+               "rows": rows, "wall_time_s": time.perf_counter() - start}
+    return _write(out, "controls", summary)
+
+
+def sparse(out: Path, budget: Budget, side: int = 16) -> dict:
+    """The controls where chance clears are rare: the same 5 piles and 50 steps on a side x side grid."""
+    start = time.perf_counter()
+    world = ["--env.height", str(side), "--env.width", str(side)]
+    result = run_controls("sparse", out, budget, world)
+    _controls_figure(result, out / "sparse.png",
+                     f"Sparse world ({side}x{side}, 5 piles, c/b = 1.5; random play clears "
+                     f"{result['random_taken_fraction']:.0%})\n{budget.describe(Arm('', 'ssg_irppo'))}, "
+                     f"5-iteration moving average")
+    return _write(out, "sparse", {**result, "budget": dataclasses.asdict(budget),
+                                  "wall_time_s": time.perf_counter() - start})
+
+
+# ---------------------------------------------------------------------------
+# Free-riders, selfishness, stag hunts, phase, scale
+# ---------------------------------------------------------------------------
+TRANSFORM_ARMS = {"selfish": ["--transform", "selfish"], "willis": ["--transform", "willis"],
+                  "reputation": ["--transform", "reputation"]}
+
+
+def freeriders(out: Path, budget: Budget, ks: tuple[int, ...] = (0, 1, 2, 3)) -> dict:
+    """k scripted free-riders (the last k robots) among 4; the others learn with each transform."""
+    start = time.perf_counter()
+    arms = []
+    for k in ks:
+        riders = ",".join(str(i) for i in range(4 - k, 4))
+        for label, overrides in TRANSFORM_ARMS.items():
+            arms.append(Arm(f"{label}, k={k}", "ssg_irppo", [*overrides, "--scripted_robots", riders]))
+    groups = train_arms("freeriders", arms, out, budget)
+    table = {arm.label: finals(groups[arm.label]) for arm in arms}
+    _freerider_figure(table, ks, out / "freeriders.png", budget.describe(arms[0]))
+    summary = {"ks": list(ks), "table": table, "budget": dataclasses.asdict(budget),
+               **_references(_world(arms[0])), "wall_time_s": time.perf_counter() - start}
+    return _write(out, "freeriders", summary)
+
+
+def _freerider_figure(table: dict, ks, path: Path, budget: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for label, runs in groups.items():
-        curves = [read_metrics(r / METRICS) for r in runs]
-        length = min(len(c) for c in curves)
-        steps = np.array([row["global_step"] for row in curves[0][:length]])
-        values = np.array([[row[key] for row in c[:length]] for c in curves])
-        mean, std = np.nanmean(values, 0), np.nanstd(values, 0)
-        ax.plot(steps, mean, label=f"{label} ({len(runs)} seeds)")
-        ax.fill_between(steps, mean - std, mean + std, alpha=0.25)
-    ax.axhline(theoretical_max_return(env_config), color="green", ls="--", label="theoretical max")
-    if random_return is not None:
-        ax.axhline(random_return, color="gray", ls=":", label="random policy")
-    ax.set_xlabel("environment steps")
-    ax.set_ylabel("mean episodic reward per robot")
-    ax.set_title(title)
-    ax.legend(loc="lower right")
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    panels = [("learner_return", "learners' raw return per robot"), ("taken_fraction", "fraction of piles cleared"),
+              ("learner_reputation", "learners' reputation (fraction good)")]
+    for ax, (key, title) in zip(axes, panels):
+        for label in TRANSFORM_ARMS:
+            rows = [table[f"{label}, k={k}"] for k in ks]
+            metric = [r.get(key, r["return"]) if key == "learner_return" else r.get(key) for r in rows]
+            means = [m["mean"] if m else math.nan for m in metric]
+            stds = [m["std"] if m else math.nan for m in metric]
+            ax.errorbar(ks, means, yerr=stds, marker="o", capsize=3, label=label)
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel("scripted free-riders k (of 4 robots)")
+        ax.set_xticks(list(ks))
+    axes[0].axhline(0, color="k", lw=0.5)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"Free-riders in Figure 2's world ({budget})", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
-    return path
 
 
-def describe(args, env: WorldConfig) -> str:
-    """Plot title: the game and the numbers that define the experiment."""
-    if args.game == "snowdrift":
-        items = f"{env.num_piles} piles, b = {env.benefit:g}, c = {env.cost:g}"
-    else:
-        items = f"{env.num_hares} hares, {env.num_stags} stags"
-    return (f"{args.game}: {env.num_robots} robots, {items}, {env.height}x{env.width}, s = {args.selfishness:g}, "
-            f"{args.norm} norm")
-
-
-def compare(name: str, configs: dict[str, str], out: Path, seeds: int, workers: int,
-            overrides: list[str]) -> dict:
-    """Train each labelled config for ``seeds`` seeds, plot, and summarise the final returns."""
+def selfishness(out: Path, budget: Budget, values: tuple[float, ...] = (0.5, 1.0, 2.0, 4.0, 8.0)) -> dict:
+    """Final fraction of piles cleared against s for willis and both readings, at c/b = 1.5."""
     start = time.perf_counter()
-    jobs, labels = [], []
-    for label, config in configs.items():
-        for seed in range(1, seeds + 1):
-            jobs.append((config, ["--runs_dir", str(out), "--seed", str(seed), "--quiet", "true", *overrides]))
-            labels.append(label)
-    runs = run_jobs(jobs, workers)
-    groups: dict[str, list[Path]] = {}
-    for label, run in zip(labels, runs):
-        groups.setdefault(label, []).append(run)
-    cfg = load_run_config(next(iter(configs.values())), overrides)
-    args, env = cfg.args, cfg.env
-    rnd = random_policy_metrics(env, episodes=1024)
-    best = theoretical_max_return(env)
-    plot_comparison(groups, env, out / f"{name}.png", describe(args, env), random_return=rnd["return"])
-    summary = {"random_return": rnd["return"], "theoretical_max": best,
-               "wall_time_s": time.perf_counter() - start}
-    for label, runs_of in groups.items():
-        finals = [final_value(r) for r in runs_of]
-        steps = read_metrics(runs_of[0] / METRICS)[-1]["global_step"]
-        summary[label] = {"final_return": finals, "mean": float(np.mean(finals)),
-                          "fraction_of_max": [f / best for f in finals],
-                          "taken_fraction": [final_value(r, "taken_fraction") for r in runs_of],
-                          "env_steps_per_run": steps}
-    (out / f"{name}_summary.json").write_text(json.dumps(summary, indent=2))
-    return summary
+    transforms = ("willis", "reputation", "reputation_linear")
+    arms = [Arm(f"{t}, s={s:g}", "ssg_irppo", ["--transform", t, "--selfishness", str(s)])
+            for t in transforms for s in values]
+    groups = train_arms("selfishness", arms, out, budget)
+    table = {arm.label: finals(groups[arm.label]) for arm in arms}
+    env = _world(arms[0])
+    predicted = (env.num_robots - 1) * env.benefit / (env.cost - env.benefit)
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    for t in transforms:
+        rows = [table[f"{t}, s={s:g}"]["taken_fraction"] for s in values]
+        ax.errorbar(values, [r["mean"] for r in rows], yerr=[r["std"] for r in rows], marker="o", capsize=3, label=t)
+    refs = _references(env)
+    ax.axvline(predicted, color="k", ls="--", lw=1, label=f"s* = (N-1) b / (c-b) = {predicted:g}")
+    ax.axhline(refs["random_taken_fraction"], color="gray", ls=":", label="random policy")
+    ax.set_xscale("log", base=2)
+    ax.set_xticks(values, [f"{s:g}" for s in values])
+    ax.set_xlabel("baseline selfishness s")
+    ax.set_ylabel("final fraction of piles cleared")
+    ax.set_ylim(0, 1.05)
+    ax.set_title(f"Selfishness sweep, c/b = 1.5 ({budget.describe(arms[0])})", fontsize=10)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "selfishness.png", dpi=110)
+    plt.close(fig)
+    summary = {"values": list(values), "predicted_threshold": predicted, "table": table, **refs,
+               "budget": dataclasses.asdict(budget), "wall_time_s": time.perf_counter() - start}
+    return _write(out, "selfishness", summary)
 
 
-def fig2(out: str = "runs/fig2", seeds: int = 5, workers: int = 2, overrides: list[str] | None = None) -> dict:
-    out_dir = Path(out)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    summary = compare("fig2", {"IPPO": str(train_config("ssg_ippo")), "IR-PPO": str(train_config("ssg_irppo"))},
-                      out_dir, seeds, workers, overrides or [])
-    ir, ip = summary["IR-PPO"], summary["IPPO"]
-    summary["acceptance"] = {
-        "irppo_mean_at_least_90pct_of_max": ir["mean"] >= 0.9 * summary["theoretical_max"],
-        "irppo_every_seed_above_80pct": min(ir["fraction_of_max"]) > 0.8,
-        "ippo_below_random": ip["mean"] < summary["random_return"],
-    }
-    (out_dir / "fig2_summary.json").write_text(json.dumps(summary, indent=2))
-    return summary
+def _stag_hunt(name: str, arms: list[Arm], out: Path, budget: Budget, title: str) -> dict:
+    start = time.perf_counter()
+    groups = train_arms(name, arms, out, budget)
+    env = _world(arms[0])
+    refs = _references(env)
+    plot_curves(groups, out / f"{name}.png", f"{title}\n{budget.describe(arms[0])}",
+                refs={"theoretical max": refs["theoretical_max"], "random policy": refs["random_return"]})
+    plot_curves(groups, out / f"{name}_stags.png", f"{title}: stag hunters per episode",
+                key="stag_hunters_per_episode", ylabel="robots taking part in a caught stag, per episode")
+    summary = {**refs, "budget": dataclasses.asdict(budget), "env": dataclasses.asdict(env)}
+    for label, runs in groups.items():
+        summary[label] = finals(runs, refs["theoretical_max"])
+    summary["wall_time_s"] = time.perf_counter() - start
+    return _write(out, name, summary)
 
 
-def ssh(out: str = "runs/ssh", seeds: int = 5, workers: int = 2, overrides: list[str] | None = None) -> dict:
-    out_dir = Path(out)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    return compare("ssh", {"IPPO": str(train_config("ssh_ippo")), "IR-PPO": str(train_config("ssh_irppo"))},
-                   out_dir, seeds, workers, overrides or [])
+def ssh(out: Path, budget: Budget) -> dict:
+    return _stag_hunt("ssh", [Arm("IPPO", "ssh_ippo"), Arm("IR-PPO", "ssh_irppo")], out, budget,
+                      "SSH, LASE sizes (5x5, 4 robots, 4 hares, 2 stags)")
 
 
-def phase(out: str = "runs/phase", ratios: tuple[float, ...] = (0.5, 1.0, 1.25, 1.5, 2.0, 3.0),
-          seeds: int = 2, workers: int = 2, total_steps: int = 1_000_000) -> dict:
+def ssh_dilemma(out: Path, budget: Budget) -> dict:
+    arms = [Arm("IPPO", "ssh_dilemma", ["--transform", "selfish"]),
+            Arm("willis", "ssh_dilemma", ["--transform", "willis"]),
+            Arm("IR-PPO", "ssh_dilemma", ["--transform", "reputation"])]
+    return _stag_hunt("ssh_dilemma", arms, out, budget,
+                      "Stag-hunt dilemma (one prey per robot, lone hunters penalised)")
+
+
+def phase(out: Path, budget: Budget, ratios: tuple[float, ...] = (0.5, 1.0, 1.25, 1.5, 2.0, 3.0)) -> dict:
     """Final fraction of piles cleared by IPPO and IR-PPO for each cost/benefit ratio (b = 1)."""
-    out_dir = Path(out)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    jobs, keys = [], []
-    for ratio in ratios:
-        for label, config in (("IPPO", "ssg_ippo"), ("IR-PPO", "ssg_irppo")):
-            for seed in range(1, seeds + 1):
-                jobs.append((str(train_config(config)),
-                             ["--runs_dir", str(out_dir / f"cb{ratio:g}"), "--seed", str(seed), "--quiet", "true",
-                              "--total_steps", str(total_steps), "--env.benefit", "1.0", "--env.cost", str(ratio)]))
-                keys.append((ratio, label))
-    runs = run_jobs(jobs, workers)
-    table: dict[str, dict[str, list[float]]] = {}
-    for (ratio, label), run in zip(keys, runs):
-        table.setdefault(f"{ratio:g}", {}).setdefault(label, []).append(final_value(run, "taken_fraction"))
-    env = load_run_config(train_config("ssg_ippo")).env
-    rnd = random_policy_metrics(env, episodes=1024)["taken_fraction"]
+    start = time.perf_counter()
+    arms = [Arm(f"{label}, c/b={r:g}", config, ["--env.benefit", "1.0", "--env.cost", str(r)])
+            for r in ratios for label, config in (("IPPO", "ssg_ippo"), ("IR-PPO", "ssg_irppo"))]
+    groups = train_arms("phase", arms, out, budget)
+    table = {arm.label: finals(groups[arm.label]) for arm in arms}
+    refs = _references(_world(arms[0]))
 
     import matplotlib
 
@@ -164,18 +352,85 @@ def phase(out: str = "runs/phase", ratios: tuple[float, ...] = (0.5, 1.0, 1.25, 
 
     fig, ax = plt.subplots(figsize=(6, 4))
     for label in ("IPPO", "IR-PPO"):
-        means = [np.mean(table[f"{r:g}"][label]) for r in ratios]
-        stds = [np.std(table[f"{r:g}"][label]) for r in ratios]
-        ax.errorbar(ratios, means, yerr=stds, marker="o", capsize=3, label=label)
-    ax.axhline(rnd, color="gray", ls=":", label="random policy")
+        rows = [table[f"{label}, c/b={r:g}"]["taken_fraction"] for r in ratios]
+        ax.errorbar(ratios, [r["mean"] for r in rows], yerr=[r["std"] for r in rows], marker="o", capsize=3,
+                    label=label)
+    ax.axhline(refs["random_taken_fraction"], color="gray", ls=":", label="random policy")
     ax.axvline(1.0, color="k", lw=0.5)
-    ax.set_xlabel("cost / benefit (c / b)")
+    ax.set_xlabel("cost / benefit (c / b); c > b: public-goods regime, c < b: snowdrift")
     ax.set_ylabel("final fraction of piles cleared")
-    ax.set_title(f"SSG phase diagram ({total_steps:.0e} steps, {seeds} seeds)")
+    ax.set_title(f"SSG phase diagram ({budget.describe(arms[0])})", fontsize=10)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(out_dir / "phase.png", dpi=110)
+    fig.savefig(out / "phase.png", dpi=110)
     plt.close(fig)
-    summary = {"random_taken_fraction": rnd, "total_steps": total_steps, "seeds": seeds, "table": table}
-    (out_dir / "phase_summary.json").write_text(json.dumps(summary, indent=2))
-    return summary
+    return _write(out, "phase", {"ratios": list(ratios), "table": table, **refs, "budget": dataclasses.asdict(budget),
+                                 "wall_time_s": time.perf_counter() - start})
+
+
+def scale(out: Path, budget: Budget, ns: tuple[int, ...] = (4, 8, 16, 32)) -> dict:
+    """Final fraction of piles cleared by IPPO and IR-PPO as the team grows at the paper's density."""
+    from irmarl.experiments.scale import env_overrides, plot_scale
+
+    start = time.perf_counter()
+    arms = [Arm(f"{label}, N={n}", config, env_overrides(n))
+            for n in sorted(ns, reverse=True) for label, config in (("IPPO", "ssg_ippo"), ("IR-PPO", "ssg_irppo"))]
+    groups = train_arms("scale", arms, out, budget)
+    table = {arm.label: finals(groups[arm.label]) for arm in arms}
+    refs = {f"N={n}": random_policy_metrics(_world(Arm("", "ssg_ippo", env_overrides(n))), episodes=256)
+            ["taken_fraction"] for n in ns}
+    plateau = {arm.label: _still_changing(groups[arm.label]) for arm in arms}
+    plot_scale(table, refs, ns, out / "scale.png", budget.describe(arms[0]))
+    return _write(out, "scale", {"ns": list(ns), "table": table, "random_taken_fraction": refs,
+                                 "last_quarter_change": plateau, "budget": dataclasses.asdict(budget),
+                                 "wall_time_s": time.perf_counter() - start})
+
+
+def _still_changing(runs: list[Path]) -> dict[str, float]:
+    """How much the taken fraction moved over the last quarter of training (mean over seeds): a
+    flattened curve moves by little; the README says which had not flattened."""
+    from irmarl.experiments.analysis import curve, smoothed
+
+    moves = []
+    for r in runs:
+        _, values = curve(r, "taken_fraction")
+        s = smoothed(values, 10)
+        quarter = max(1, len(s) // 4)
+        moves.append(float(s[-1] - s[-quarter]))
+    mean, std = mean_std(moves)
+    return {"mean": mean, "std": std, "per_seed": moves}
+
+
+EXPERIMENTS: dict[str, tuple[Callable, int, int | None]] = {
+    # name: (function, default seeds, default steps per run (None: the config's))
+    "fig2": (fig2, 5, None),
+    "controls": (controls, 5, 3_000_000),
+    "sparse": (sparse, 5, 3_000_000),
+    "freeriders": (freeriders, 5, 1_500_000),
+    "selfishness": (selfishness, 5, 1_000_000),
+    "ssh": (ssh, 5, 2_000_000),
+    "ssh_dilemma": (ssh_dilemma, 5, 2_000_000),
+    "phase": (phase, 3, 1_000_000),
+    "scale": (scale, 3, 1_000_000),
+}
+
+
+def reproduce(name: str, out: str | None = None, seeds: int | None = None, total_steps: int | None = None,
+              workers: int = 2, quick: bool = False) -> dict:
+    """Run experiment ``name`` (see :data:`EXPERIMENTS`) into ``out`` (default ``runs/<name>``)."""
+    fn, default_seeds, default_steps = EXPERIMENTS[name]
+    steps = total_steps if total_steps is not None else default_steps
+    if quick:
+        seeds = seeds or 2
+        full = steps or 3_000_000
+        steps = total_steps or max(200_000, full // 5)
+    out_dir = Path(out or f"runs/{name}{'-quick' if quick else ''}")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    budget = Budget(seeds or default_seeds, steps, workers, quick)
+    if name == "controls":  # the rows at the other ratios use a third of the seeds' budget
+        return controls(out_dir, budget, dataclasses.replace(budget, seeds=min(budget.seeds, 3),
+                                                             total_steps=max(200_000, (steps or 3_000_000) // 3)))
+    return fn(out_dir, budget)
+
+
+__all__ = ["EXPERIMENTS", "Arm", "Budget", "Failed", "reproduce", "train_arms", "JobResult"]

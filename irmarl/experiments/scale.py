@@ -1,7 +1,7 @@
 """Many robots: how step cost and training throughput grow with N, and IPPO vs IR-PPO as N grows.
 
-    python -m irmarl.experiments.scale bench                 # table of costs for N = 4 ... 64
-    python -m irmarl.experiments.scale experiment --total_steps 1000000 --seeds 1
+    python -m irmarl.experiments.scale         # table of costs for N = 4 ... 64
+    irmarl reproduce scale                     # IPPO vs IR-PPO for N = 4 ... 32 (irmarl.experiments.reproduce)
 
 Worlds grow with the team so the density stays that of the paper's setting
 (4 robots, 5 piles, 8 x 8): side = 4 sqrt(N) cells, K = 5N/4 piles. Robots
@@ -12,7 +12,6 @@ grow with N.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import time
 from pathlib import Path
@@ -28,10 +27,6 @@ def scaled_fields(n: int) -> dict[str, object]:
     side = math.ceil(4 * math.sqrt(n))
     return {"num_robots": n, "height": side, "width": side, "num_piles": math.ceil(5 * n / 4),
             "observation": "local", "view_radius": 3}
-
-
-def _overrides(n: int) -> list[str]:
-    return [tok for k, v in scaled_fields(n).items() for tok in (f"--env.{k}", str(v))]
 
 
 def bench(ns: tuple[int, ...] = (4, 8, 16, 32, 64), physics_up_to: int = 16) -> list[dict]:
@@ -80,28 +75,13 @@ def print_bench(rows: list[dict]) -> None:
               f"{r['train_env_steps_per_s']:,.0f} | {r['train_agent_steps_per_s']:,.0f} | {phys} |")
 
 
-def experiment(out: str = "runs/scale", ns: tuple[int, ...] = (4, 8, 16, 32), seeds: int = 1,
-               total_steps: int = 1_000_000, workers: int = 2) -> dict:
-    """Final fraction of piles cleared by IPPO and IR-PPO for each team size; writes scale.png."""
-    from irmarl.experiments.reproduce import final_value, run_jobs
-    from irmarl.resources import train_config
+def env_overrides(n: int) -> list[str]:
+    """``--env.key value`` overrides of the scaled world for N robots."""
+    return [tok for k, v in scaled_fields(n).items() for tok in (f"--env.{k}", str(v))]
 
-    out_dir = Path(out)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    jobs, keys = [], []
-    for n in sorted(ns, reverse=True):  # longest first keeps both workers busy
-        for label, config in (("IPPO", "ssg_ippo"), ("IR-PPO", "ssg_irppo")):
-            for seed in range(1, seeds + 1):
-                jobs.append((str(train_config(config)), ["--runs_dir", str(out_dir / f"n{n}"), "--seed", str(seed),
-                                                         "--quiet", "true", "--total_steps", str(total_steps),
-                                                         *_overrides(n)]))
-                keys.append((n, label))
-    start = time.perf_counter()
-    runs = run_jobs(jobs, workers)
-    table: dict[str, dict[str, list[float]]] = {}
-    for (n, label), run in zip(keys, runs):
-        table.setdefault(str(n), {}).setdefault(label, []).append(final_value(run, "taken_fraction"))
 
+def plot_scale(table: dict, random_taken: dict[str, float], ns, path: Path, budget: str) -> Path:
+    """Final fraction of piles cleared (mean +- std over seeds) against N, per method."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -110,35 +90,28 @@ def experiment(out: str = "runs/scale", ns: tuple[int, ...] = (4, 8, 16, 32), se
     fig, ax = plt.subplots(figsize=(6, 4))
     xs = sorted(ns)
     for label in ("IPPO", "IR-PPO"):
-        ax.errorbar(xs, [np.mean(table[str(n)][label]) for n in xs], yerr=[np.std(table[str(n)][label]) for n in xs],
-                    marker="o", capsize=3, label=label)
+        rows = [table[f"{label}, N={n}"]["taken_fraction"] for n in xs]
+        ax.errorbar(xs, [r["mean"] for r in rows], yerr=[r["std"] for r in rows], marker="o", capsize=3, label=label)
+    ax.plot(xs, [random_taken[f"N={n}"] for n in xs], color="gray", ls=":", label="random policy")
     ax.set_xscale("log", base=2)
     ax.set_xticks(xs, [str(n) for n in xs])
     ax.set_xlabel("robots N (world side 4 sqrt(N), 5N/4 piles)")
     ax.set_ylabel("final fraction of piles cleared")
     ax.set_ylim(0, 1.05)
-    ax.set_title(f"SSG scaling, {total_steps:.0e} env steps, {seeds} seed(s)")
+    ax.set_title(f"SSG scaling ({budget})", fontsize=10)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(out_dir / "scale.png", dpi=110)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
-    summary = {"total_steps": total_steps, "seeds": seeds, "table": table, "wall_time_s": time.perf_counter() - start}
-    (out_dir / "scale_summary.json").write_text(json.dumps(summary, indent=2))
-    return summary
+    return path
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m irmarl.experiments.scale")
-    parser.add_argument("what", choices=("bench", "experiment"))
+    parser = argparse.ArgumentParser(prog="python -m irmarl.experiments.scale",
+                                     description="Cost as N grows (the experiment is `irmarl reproduce scale`).")
     parser.add_argument("--ns", type=int, nargs="+", default=None)
-    parser.add_argument("--seeds", type=int, default=1)
-    parser.add_argument("--total_steps", type=int, default=1_000_000)
-    parser.add_argument("--out", default="runs/scale")
     a = parser.parse_args(argv)
-    if a.what == "bench":
-        print_bench(bench(tuple(a.ns or (4, 8, 16, 32, 64))))
-    else:
-        print(json.dumps(experiment(a.out, tuple(a.ns or (4, 8, 16, 32)), a.seeds, a.total_steps), indent=2))
+    print_bench(bench(tuple(a.ns or (4, 8, 16, 32, 64))))
     return 0
 
 

@@ -101,7 +101,7 @@ def load_sweep(path: str | Path) -> Sweep:
 
 def _run_trial(config: str, argv: list[str]) -> dict:
     """One training run (on a Ray worker): resumes an earlier attempt, returns its final metrics."""
-    from irmarl.experiments.reproduce import final_value
+    from irmarl.experiments.analysis import final_value
     from irmarl.training.runs import METRICS, read_metrics, train_job
 
     start = time.perf_counter()

@@ -174,6 +174,10 @@ class StagHuntConfig(WorldConfig):
     """Robots needed within reach of a stag to catch it."""
     stag_reach: int = 1
     """Manhattan distance (cells) within which a robot counts as a hunter (0 = on the cell)."""
+    prey_per_robot: int = 0
+    """Prey one robot may take per episode (0 = no limit); 1 makes hare and stag exclusive choices."""
+    lone_hunter_penalty: float = 0.0
+    """Paid per step by a robot in reach of a live stag that is not caught that step."""
 
     def num_items(self) -> int:
         return self.num_hares + self.num_stags
@@ -190,7 +194,12 @@ class StagHuntConfig(WorldConfig):
         _check_float("stag_reward", self.stag_reward, 0.0, 1e6)
         _check_int("stag_min_hunters", self.stag_min_hunters, 1, 1024)
         _check_int("stag_reach", self.stag_reach, 0, 2)
+        _check_int("prey_per_robot", self.prey_per_robot, 0, 1024)
+        _check_float("lone_hunter_penalty", self.lone_hunter_penalty, 0.0, 1e6)
         super().validate()
+        if self.prey_per_robot and self.observation != "global":
+            raise ConfigError("prey_per_robot", "a prey limit needs observation = 'global' (its flags are "
+                              "observed there)")
         if self.stag_reach == 0 and self.stag_min_hunters > 1 and self.num_stags > 0:
             raise ConfigError("stag_reach", "must be >= 1 when stag_min_hunters > 1: robots never share "
                               "a cell, so no stag could ever be caught")

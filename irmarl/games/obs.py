@@ -9,6 +9,7 @@
 | items                | 3 M       | (d_row, d_col) scaled as above and 1 while alive; zeros once taken |
 | time left            | 1         | 1 - steps / max_steps                                    |
 | others' reputations  | N - 1     | reputation of robots i+1, i+2, ... in [0, 1]; zeros unless observe_reputations |
+| done hunting         | N         | SSH with ``prey_per_robot``: 1 for robots i, i+1, ... that took their prey (only then) |
 
 Items are piles (SSG), or hares then stags (SSH), in a fixed order so a
 policy knows an item's kind from its slot. Ordering the others relative to i
@@ -28,7 +29,7 @@ from typing import Sequence
 
 import numpy as np
 
-from irmarl.games.config import WorldConfig
+from irmarl.games.config import StagHuntConfig, WorldConfig
 
 
 def others_index(num_robots: int) -> np.ndarray:
@@ -48,8 +49,9 @@ class ObservationBuilder:
         n = config.num_robots
         self.window = 2 * config.view_radius + 1
         self.channels = 3 + len(self.kinds)
+        self.prey_limit = config.prey_per_robot if isinstance(config, StagHuntConfig) else 0
         if config.observation == "global":
-            self.size = 2 + 2 * (n - 1) + 3 * self.num_items + 1 + (n - 1)
+            self.size = 2 + 2 * (n - 1) + 3 * self.num_items + 1 + (n - 1) + (n if self.prey_limit else 0)
         else:
             self.size = self.channels * self.window ** 2 + 3
         self._others = others_index(n)
@@ -58,14 +60,23 @@ class ObservationBuilder:
     def reputation_slice(self) -> slice:
         """Where the others' reputations sit (global observations)."""
         n = self.config.num_robots
-        return slice(self.size - (n - 1), self.size)
+        end = self.size - (n if self.prey_limit else 0)
+        return slice(end - (n - 1), end)
 
     def __call__(self, robot_cells: np.ndarray, item_cells: np.ndarray, item_alive: np.ndarray,
-                 steps: np.ndarray, reputations: np.ndarray | None = None) -> np.ndarray:
+                 steps: np.ndarray, reputations: np.ndarray | None = None,
+                 catches: np.ndarray | None = None) -> np.ndarray:
+        """``catches`` (B, N): prey taken per robot (:attr:`GameState.catches`), read with a prey limit."""
         if not self.config.observe_reputations:
             reputations = None
         if self.config.observation == "global":
-            return self._global(robot_cells, item_cells, item_alive, steps, reputations)
+            out = self._global(robot_cells, item_cells, item_alive, steps, reputations)
+            if self.prey_limit:
+                b, n = robot_cells.shape[:2]
+                done = (np.zeros((b, n)) if catches is None else np.asarray(catches).reshape(b, n)) >= self.prey_limit
+                order = np.concatenate([np.arange(n)[:, None], self._others], axis=1)  # self, then i+1, ...
+                out[:, :, self.size - n:] = done[:, order]
+            return out
         return self._local(robot_cells, item_cells, item_alive, steps, reputations)
 
     def _own_and_time(self, robot_cells, steps):
@@ -98,10 +109,11 @@ class ObservationBuilder:
             out[:, :, lo:lo + 3 * m] = items.reshape(b, n, 3 * m)
         lo += 3 * m
         out[:, :, lo] = (1.0 - steps / self.config.max_steps)[:, None]
+        reps = slice(lo + 1, lo + n)
         if reputations is None:
-            out[:, :, lo + 1:] = 0.0
+            out[:, :, reps] = 0.0
         else:
-            out[:, :, lo + 1:] = np.asarray(reputations, dtype=np.float32).reshape(b, n)[:, self._others]
+            out[:, :, reps] = np.asarray(reputations, dtype=np.float32).reshape(b, n)[:, self._others]
         return out
 
     def _local(self, robot_cells, item_cells, item_alive, steps, reputations):

@@ -28,6 +28,11 @@ class GameState:
     item_cells: np.ndarray  # (B, M, 2) int64
     item_alive: np.ndarray  # (B, M) bool
     steps: np.ndarray  # (B,) int64, grid steps taken this episode
+    catches: np.ndarray | None = None  # (B, N) int64, prey each robot took this episode (SSH limits)
+
+    def __post_init__(self) -> None:
+        if self.catches is None:
+            self.catches = np.zeros(self.robot_cells.shape[:2], dtype=np.int64)
 
 
 @dataclass
@@ -119,6 +124,7 @@ class Game:
             state.item_cells[idx] = fresh.item_cells
             state.item_alive[idx] = True
             state.steps[idx] = 0
+            state.catches[idx] = 0
 
     def resolve(self, state: GameState, new_cells: np.ndarray) -> StepOutcome:
         """Apply the rules to the robots' cells after a step; updates ``state`` in place."""
@@ -127,13 +133,17 @@ class Game:
         terms, events, taken = self._score(state)
         state.item_alive &= ~taken
         rewards = sum(terms.values())
-        terminated = ~state.item_alive.any(-1)
+        terminated = self._finished(state)
         truncated = (state.steps >= self.config.max_steps) & ~terminated
         return StepOutcome(rewards=rewards, reward_terms=terms, events=events, items_taken=taken,
                            terminated=terminated, truncated=truncated)
 
     def _score(self, state: GameState) -> tuple[dict, dict, np.ndarray]:
         raise NotImplementedError
+
+    def _finished(self, state: GameState) -> np.ndarray:
+        """(B,) worlds with nothing left to do: every item taken."""
+        return ~state.item_alive.any(-1)
 
     @staticmethod
     def _on_cell(robot_cells: np.ndarray, item_cells: np.ndarray, alive: np.ndarray) -> np.ndarray:
@@ -183,35 +193,57 @@ class StagHuntGame(Game):
     catcher is unique; shared cells would split the reward). A stag is caught
     when at least ``stag_min_hunters`` robots are within ``stag_reach`` cells
     (Manhattan) and its reward is split equally among all of them.
+
+    With ``prey_per_robot`` = k > 0 a robot that has taken k prey is done: it
+    catches and hunts nothing more. In a step a robot then takes at most one
+    prey: a hare under it, else the first stag in its reach. A robot in reach
+    of a live stag that is not caught this step pays ``lone_hunter_penalty``.
     """
 
     config: StagHuntConfig = field(default_factory=StagHuntConfig)
     name = "staghunt"
     event_names = ("hares", "stags")
     coop_event = "stags"  # taking part in a stag hunt; hares help nobody else
-    reward_names = ("hare", "stag")
+    reward_names = ("hare", "stag", "lone_hunter")
 
     @property
     def item_kinds(self) -> list[str]:
         return ["hare"] * self.config.num_hares + ["stag"] * self.config.num_stags
 
+    def _hunting(self, state: GameState) -> np.ndarray:
+        """(B, N) robots still taking prey."""
+        limit = self.config.prey_per_robot
+        return state.catches < limit if limit else np.ones(state.catches.shape, dtype=bool)
+
     def _score(self, state: GameState):
         cfg = self.config
         nh = cfg.num_hares
         cells, alive = state.robot_cells, state.item_alive
-        on_hare = self._on_cell(cells, state.item_cells[:, :nh], alive[:, :nh])  # (B, N, H)
+        hunting = self._hunting(state)
+        on_hare = self._on_cell(cells, state.item_cells[:, :nh], alive[:, :nh]) & hunting[:, :, None]  # (B, N, H)
         catchers = on_hare.sum(1)
         hare_taken = catchers > 0
         hare_reward = (on_hare / np.maximum(catchers, 1)[:, None, :]).sum(-1) * cfg.hare_reward
         dist = np.abs(cells[:, :, None, :] - state.item_cells[:, None, nh:, :]).sum(-1)  # (B, N, S)
-        near = (dist <= cfg.stag_reach) & alive[:, None, nh:]
+        near = (dist <= cfg.stag_reach) & alive[:, None, nh:] & hunting[:, :, None]
+        if cfg.prey_per_robot:  # one prey per step: the hare under it, else the first stag in reach
+            near &= ~on_hare.any(-1, keepdims=True)
+            near &= np.cumsum(near, axis=-1) == 1
         hunters = near.sum(1)  # (B, S)
         stag_taken = hunters >= cfg.stag_min_hunters
         team = near & stag_taken[:, None, :]
         stag_reward = (team / np.maximum(hunters, 1)[:, None, :]).sum(-1) * cfg.stag_reward
+        lone = (near & ~stag_taken[:, None, :]).any(-1)  # in reach of a stag too few are hunting
         taken = np.concatenate([hare_taken, stag_taken], axis=-1)
         events = {"hares": on_hare.sum(-1).astype(np.int64), "stags": team.sum(-1).astype(np.int64)}
-        return {"hare": hare_reward, "stag": stag_reward}, events, taken
+        if cfg.prey_per_robot:
+            state.catches += events["hares"] + events["stags"]
+        terms = {"hare": hare_reward, "stag": stag_reward, "lone_hunter": -cfg.lone_hunter_penalty * lone}
+        return terms, events, taken
+
+    def _finished(self, state: GameState) -> np.ndarray:
+        """Every prey taken, or (with a prey limit) every robot done hunting."""
+        return super()._finished(state) | ~self._hunting(state).any(-1)
 
 
 def make_game(config: WorldConfig) -> Game:

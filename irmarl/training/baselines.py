@@ -17,11 +17,19 @@ def theoretical_max_return(config: WorldConfig) -> float:
     SSG (each pile pays b to N robots and costs its clearer c), and
     hares x hare_reward + stags x stag_reward in SSH. The mean per robot is
     that total over N; it is reached when everything is taken in time.
+    With a prey limit of one per robot, k stags need k x stag_min_hunters
+    robots and the rest can take a hare each: the best k is taken (penalties
+    are avoidable, so they do not lower the maximum).
     """
     n = config.num_robots
     if isinstance(config, SnowdriftConfig):
         return config.num_piles * (n * config.benefit - config.cost) / n
     if isinstance(config, StagHuntConfig):
+        if config.prey_per_robot == 1:
+            return max(k * config.stag_reward + min(config.num_hares, n - k * config.stag_min_hunters)
+                       * config.hare_reward for k in range(min(config.num_stags, n // config.stag_min_hunters) + 1)) / n
+        if config.prey_per_robot > 1:
+            raise ValueError("theoretical_max_return: prey_per_robot > 1 is not worked out")
         return (config.num_hares * config.hare_reward + config.num_stags * config.stag_reward) / n
     raise TypeError(f"config: unsupported {type(config).__name__}")
 
