@@ -1,0 +1,206 @@
+"""What each speed lever of the trainer bought, measured one at a time on the Figure 2 sizes.
+
+    python -m irmarl.tools.bench_levers [--rounds 12]
+
+One PPO minibatch update (4 robots x 800 samples, 27 inputs, 64-64 tanh actor and
+critic: forward, backward, per-robot clipping, Adam step), and one rollout
+step's network call, for a sequence of variants that each add one lever to the
+previous one. Variants are timed in interleaved rounds (medians of CPU time), so
+every ratio compares numbers taken side by side. The first variant is the
+trainer's network as it was before the speed-up (per-layer parameters, a
+``Categorical`` per call, clipping parameter by parameter, unfused Adam); the
+levers that did not pay are measured against the variant they were tried on.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import time
+from typing import Callable
+
+import torch
+import torch.nn as nn
+from torch.distributions import Categorical
+
+from irmarl.training.ippo import RobotAgents, keep_freed_memory
+
+N, D, H, A, M, B = 4, 27, 64, 5, 800, 64  # robots, inputs, hidden, actions, minibatch, worlds
+
+
+class _LayerwiseAgents(nn.Module):
+    """The pre-speed-up network: one parameter per layer, a Categorical per call."""
+
+    def __init__(self):
+        super().__init__()
+
+        def layer(fan_in, fan_out, std):
+            w = torch.empty(N, fan_in, fan_out)
+            for c in range(N):
+                nn.init.orthogonal_(w[c], std)
+            return nn.ParameterList([nn.Parameter(w), nn.Parameter(torch.zeros(N, 1, fan_out))])
+
+        self.actor = nn.ModuleList([layer(D, H, math.sqrt(2)), layer(H, H, math.sqrt(2)), layer(H, A, 0.01)])
+        self.critic = nn.ModuleList([layer(D, H, math.sqrt(2)), layer(H, H, math.sqrt(2)), layer(H, 1, 1.0)])
+
+    @staticmethod
+    def _run(net, x):
+        for k, (w, b) in enumerate(net):
+            x = torch.baddbmm(b, x, w)
+            if k < len(net) - 1:
+                x = torch.tanh(x)
+        return x
+
+    def evaluate(self, x, action):
+        dist = Categorical(logits=self._run(self.actor, x))
+        return dist.log_prob(action), dist.entropy(), self._run(self.critic, x).squeeze(-1)
+
+    def act(self, x):
+        dist = Categorical(logits=self._run(self.actor, x))
+        action = dist.sample()
+        return action, dist.log_prob(action), self._run(self.critic, x).squeeze(-1)
+
+    def clip(self, max_norm):
+        params = list(self.parameters())
+        sq = sum(p.grad.reshape(p.shape[0], -1).pow(2).sum(1) for p in params)
+        scale = (max_norm / (sq.sqrt() + 1e-6)).clamp(max=1.0)
+        for p in params:
+            p.grad.mul_(scale.view(-1, *([1] * (p.dim() - 1))))
+
+
+class _ManualCategorical(_LayerwiseAgents):
+    """+ log-softmax, gather and entropy by hand instead of a Categorical object."""
+
+    def evaluate(self, x, action):
+        log_probs = self._run(self.actor, x).log_softmax(-1)
+        entropy = -(log_probs.exp() * log_probs).sum(-1)
+        return log_probs.gather(-1, action.unsqueeze(-1)).squeeze(-1), entropy, self._run(self.critic, x).squeeze(-1)
+
+
+def _update_step(agents, optimizer, clip, autocast: bool = False, compiled: Callable | None = None):
+    x = torch.randn(agents_copies(agents), M, D)
+    action = torch.randint(0, A, (agents_copies(agents), M))
+    old_logp = torch.full((agents_copies(agents), M), -math.log(A))
+    adv, ret = torch.randn_like(old_logp), torch.randn_like(old_logp)
+
+    def loss_fn(x, action):
+        logp, entropy, value = agents.evaluate(x, action)
+        ratio = (logp - old_logp).exp()
+        pg = torch.max(-adv * ratio, -adv * ratio.clamp(0.8, 1.2)).mean(1)
+        return (pg - 0.01 * entropy.mean(1) + 0.25 * ((value - ret) ** 2).mean(1)).sum()
+
+    forward = compiled(loss_fn) if compiled else loss_fn
+
+    def step():
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=autocast):
+            loss = forward(x, action)
+        optimizer.zero_grad()
+        loss.backward()
+        clip(0.5)
+        optimizer.step()
+    return step
+
+
+def agents_copies(agents) -> int:
+    return agents.num_robots if hasattr(agents, "num_robots") else N
+
+
+def variants() -> dict[str, Callable[[], None]]:
+    """The update variants, each one lever on top of the previous (or of the one it was tried on)."""
+    out = {}
+    old = _LayerwiseAgents()
+    out["before (layerwise params, Categorical, per-param clip, Adam)"] = _update_step(
+        old, torch.optim.Adam(old.parameters(), lr=1e-3, eps=1e-5), old.clip)
+    manual = _ManualCategorical()
+    out["+ no Categorical object"] = _update_step(manual, torch.optim.Adam(manual.parameters(), lr=1e-3, eps=1e-5),
+                                                  manual.clip)
+    flat = RobotAgents(N, D, H)
+    out["+ one flat parameter row per robot (clip and Adam on 2 tensors)"] = _update_step(
+        flat, torch.optim.Adam(flat.parameters(), lr=1e-3, eps=1e-5), flat.clip_grad_norm_per_robot)
+    fused = RobotAgents(N, D, H)
+    out["+ fused Adam (the trainer now)"] = _update_step(
+        fused, torch.optim.Adam(fused.parameters(), lr=1e-3, eps=1e-5, fused=True), fused.clip_grad_norm_per_robot)
+    bf = RobotAgents(N, D, H)
+    out["tried: bf16 autocast (AMX)"] = _update_step(
+        bf, torch.optim.Adam(bf.parameters(), lr=1e-3, eps=1e-5, fused=True), bf.clip_grad_norm_per_robot,
+        autocast=True)
+    comp = RobotAgents(N, D, H)
+    out["tried: torch.compile of the loss (inductor)"] = _update_step(
+        comp, torch.optim.Adam(comp.parameters(), lr=1e-3, eps=1e-5, fused=True), comp.clip_grad_norm_per_robot,
+        compiled=torch.compile)
+    for seeds in (2, 5):
+        stacked = RobotAgents(N * seeds, D, H)
+        step = _update_step(stacked, torch.optim.Adam(stacked.parameters(), lr=1e-3, eps=1e-5, fused=True),
+                            stacked.clip_grad_norm_per_robot)
+        out[f"tried: {seeds} seeds stacked as extra network copies (time per seed)"] = _per_seed(step, seeds)
+    return out
+
+
+def _per_seed(step, seeds):
+    def run():
+        step()
+    run.per = seeds
+    return run
+
+
+def rollout_variants() -> dict[str, Callable[[], None]]:
+    x = torch.randn(N, B, D)
+    old, new = _LayerwiseAgents(), RobotAgents(N, D, H)
+
+    def before():
+        with torch.no_grad():
+            old.act(x)
+
+    def now():
+        with torch.no_grad():
+            from irmarl.training.ippo import sample_actions
+
+            log_probs = new.log_probs(x)
+            action = sample_actions(log_probs)
+            log_probs.gather(-1, action.unsqueeze(-1))
+    return {"before (Categorical; actor and critic every step)": before,
+            "now (actor only, exponential-race sampling; values batched after the rollout)": now}
+
+
+def timed(fns: dict[str, Callable[[], None]], rounds: int, repeat: int) -> dict[str, float]:
+    """Median CPU seconds per call (per seed for stacked variants), interleaved over rounds."""
+    for fn in fns.values():
+        fn()
+    times: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(rounds):
+        for name, fn in fns.items():
+            start = time.process_time()
+            for _ in range(repeat):
+                fn()
+            times[name].append((time.process_time() - start) / repeat / getattr(fn, "per", 1))
+    return {k: statistics.median(v) for k, v in times.items()}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m irmarl.tools.bench_levers", description=__doc__.split("\n")[0])
+    parser.add_argument("--rounds", type=int, default=12)
+    a = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    results = {}
+    for label, malloc in (("glibc malloc defaults", False), ("malloc keeps freed memory", True)):
+        if malloc:
+            keep_freed_memory()
+        results[label] = timed(variants(), a.rounds, 5)
+    base = results["glibc malloc defaults"]["before (layerwise params, Categorical, per-param clip, Adam)"]
+    print("| lever (PPO minibatch update: 4 robots x 800 samples) | malloc defaults ms | keeps freed ms | "
+          "vs before |\n|:---|---:|---:|---:|")
+    for name in results["glibc malloc defaults"]:
+        a_ms, b_ms = results["glibc malloc defaults"][name] * 1e3, results["malloc keeps freed memory"][name] * 1e3
+        print(f"| {name} | {a_ms:.2f} | {b_ms:.2f} | {base * 1e3 / b_ms:.2f}x |")
+    roll = timed(rollout_variants(), a.rounds, 50)
+    first = next(iter(roll.values()))
+    print("\n| rollout network call (4 robots x 64 worlds) | us | vs before |\n|:---|---:|---:|")
+    for name, t in roll.items():
+        print(f"| {name} | {t * 1e6:.0f} | {first / t:.2f}x |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
