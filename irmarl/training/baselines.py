@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from irmarl.games.config import SnowdriftConfig, StagHuntConfig, WorldConfig
@@ -26,6 +28,19 @@ def theoretical_max_return(config: WorldConfig) -> float:
     raise TypeError(f"config: unsupported {type(config).__name__}")
 
 
+def _cached_copies(fn):
+    """``functools.lru_cache`` for a pure function of hashable arguments (configs are frozen) that
+    returns a dict: each caller gets its own copy, so none can change what the next one sees."""
+    cached = functools.lru_cache(maxsize=64)(fn)
+
+    @functools.wraps(fn)
+    def copy_of_cached(*args, **kwargs):
+        return dict(cached(*args, **kwargs))
+
+    return copy_of_cached
+
+
+@_cached_copies  # pure for (config, episodes, seed); train() draws it into every curves.png
 def random_policy_metrics(config: WorldConfig, episodes: int = 512, seed: int = 0) -> dict[str, float]:
     """Uniform random actions on the grid: mean per-robot return and fraction of items taken."""
     num_envs = min(episodes, 256)

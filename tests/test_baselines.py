@@ -1,0 +1,73 @@
+"""The reference lines behind Figure 2's acceptance: the theoretical maximum, derived by hand, and the
+random policy, against an independent loop over the PettingZoo env with uniform random actions."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import irmarl
+from irmarl.resources import train_config
+from irmarl.training.baselines import random_policy_metrics, theoretical_max_return
+from irmarl.training.run_config import load_run_config
+
+
+def run_config(name):
+    return load_run_config(train_config(name))[1]
+
+
+GAMES = {"ssg_irppo": "snowdrift", "ssh_irppo": "staghunt"}
+
+
+def test_theoretical_max_of_the_figure_2_config():
+    env = run_config("ssg_irppo")
+    assert (env.num_robots, env.num_piles, env.benefit, env.cost) == (4, 5, 1.0, 1.5)
+    # each of the 5 piles pays b to all 4 robots and costs its clearer c: 5 (4 * 1 - 1.5) over 4 robots
+    assert theoretical_max_return(env) == 5 * (4 * 1.0 - 1.5) / 4 == 3.125
+
+
+def test_theoretical_max_of_the_stag_hunt_config():
+    env = run_config("ssh_irppo")
+    assert (env.num_robots, env.num_hares, env.hare_reward, env.num_stags, env.stag_reward) == (4, 4, 1.0, 2, 10.0)
+    assert theoretical_max_return(env) == (4 * 1.0 + 2 * 10.0) / 4 == 6.0  # the README's SSH "max (6.0)"
+
+
+def pettingzoo_random_episodes(game, config, episodes: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per episode: mean return per robot and fraction of items taken, uniform random actions."""
+    env = irmarl.make_env(game, **dataclasses.asdict(config))
+    rng = np.random.default_rng(seed)
+    returns, taken = np.zeros(episodes), np.zeros(episodes)
+    for episode in range(episodes):
+        env.reset(seed=seed * 100_000 + episode)
+        total = 0.0
+        while env.agents:
+            _, rewards, _, _, _ = env.step({a: int(rng.integers(env.action_space(a).n)) for a in env.agents})
+            total += sum(rewards.values())
+        returns[episode] = total / config.num_robots
+        taken[episode] = 1.0 - env.state.item_alive[0].mean()
+    return returns, taken
+
+
+@pytest.mark.parametrize("name,episodes", [("ssg_irppo", 800), ("ssh_irppo", 800)])
+def test_random_policy_metrics_match_an_independent_pettingzoo_loop(name, episodes):
+    config = run_config(name)
+    batched = 4096
+    metrics = random_policy_metrics(config, episodes=batched, seed=0)
+    returns, taken = pettingzoo_random_episodes(GAMES[name], config, episodes, seed=1)
+    # Two independent samples of one distribution: their means differ by N(0, se) with
+    # se^2 = s1^2 / n1 + s2^2 / n2. Four standard errors: a false alarm once in 16,000 seeds.
+    se_return = np.sqrt(returns.var(ddof=1) / episodes + metrics["return_std"] ** 2 / batched)
+    assert abs(metrics["return"] - returns.mean()) < 4 * se_return, (metrics, returns.mean(), se_return)
+    se_taken = taken.std(ddof=1) * np.sqrt(1 / episodes + 1 / batched)  # same spread on both sides
+    assert abs(metrics["taken_fraction"] - taken.mean()) < 4 * se_taken, (metrics, taken.mean(), se_taken)
+    assert metrics["return"] < theoretical_max_return(config)
+
+
+def test_random_policy_metrics_are_cached_per_config_and_seed():
+    config = run_config("ssg_irppo").replace(max_steps=10)
+    first = random_policy_metrics(config, episodes=64, seed=3)
+    first["return"] = float("nan")  # a caller changing its copy changes nothing for the next one
+    again = random_policy_metrics(config, episodes=64, seed=3)
+    assert again == random_policy_metrics.__wrapped__(config, episodes=64, seed=3)  # the uncached computation
+    assert again != random_policy_metrics(config, episodes=64, seed=4)
+    assert again != random_policy_metrics(config.replace(cost=3.0), episodes=64, seed=3)
