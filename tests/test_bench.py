@@ -1,20 +1,25 @@
-"""Smoke tests of the benchmark and backend-agreement tools (tiny sizes, no timing assertions)."""
+"""The backend-agreement tool (the README's 100% claim, on a few episodes) and smoke tests of the
+benchmarks at tiny sizes: what they count and print is checked, never how fast anything ran."""
 
 from __future__ import annotations
 
 import math
 
+import pytest
+
+from irmarl.games.config import SnowdriftConfig
 from irmarl.tools import bench as bench
-from irmarl.tools.agreement import Mismatch, agreement, report
+from irmarl.tools.agreement import agreement, report
 
 
-def test_agreement_returns_fractions() -> None:
-    result = agreement("ssg", episodes=2, max_steps=10)
+@pytest.mark.parametrize("game", ["ssg", "ssh"])
+def test_grid_and_physics_agree_on_every_step(game) -> None:
+    result = agreement(game, episodes=2, max_steps=10)
+    assert result["steps"] == 2 * 10 and result["first_mismatch"] is None, result["first_mismatch"]
     for key in ("identical_episodes", "cell_agreement", "step_agreement", "reward_agreement"):
-        assert 0.0 <= result[key] <= 1.0, key
-    assert 0 < result["steps"] <= 2 * 10
-    assert result["first_mismatch"] is None or isinstance(result["first_mismatch"], Mismatch)
-    assert "identical episodes" in report(result)
+        assert result[key] == 1.0, key
+    assert result["divergent_episodes"] == 0
+    assert "identical episodes (cells, rewards, end): 100.0% (0 differ)" in report(result)
 
 
 def test_agreement_reports_a_forced_mismatch() -> None:
@@ -26,28 +31,27 @@ def test_agreement_reports_a_forced_mismatch() -> None:
     assert f"robot_{mismatch.robot}" in str(mismatch)
 
 
-def test_grid_bench_returns_positive_rates() -> None:
+def test_grid_bench_prints_the_rates_it_measured() -> None:
     result = bench.bench_grid(num_robots=2, batch_sizes=(1, 4), target_seconds=0.005, repeats=1)
-    assert result.pettingzoo_steps_per_s > 0 and result.pettingzoo_agent_steps_per_s > 0
-    assert all(rate > 0 for rate in result.batched_agent_steps_per_s.values())
-    assert result.speedup(4) > 0
-    assert "BatchedGridEnv" in bench.grid_table(result)
+    assert result.pettingzoo_agent_steps_per_s == 2 * result.pettingzoo_steps_per_s  # agent-steps: N per step
+    assert set(result.batched_agent_steps_per_s) == {1, 4}
+    table = bench.grid_table(result)
+    for b, rate in result.batched_agent_steps_per_s.items():  # each measured rate is the one printed
+        assert f"| `BatchedGridEnv` | {b} | {bench._rate(rate / (b * 2))} | {bench._rate(rate)} |" in table
 
 
 def test_physics_bench_replays_the_env_exactly() -> None:
     result = bench.bench_physics(num_robots=2, n_steps=2, repeats=1, height=4, width=4, num_piles=2)
-    assert result.replay_exact
-    assert result.env_s_per_step > 0 and result.bare_s_per_step > 0 and result.drive_s_per_step > 0
-    assert math.isfinite(result.ratio) and result.ratio > 0
-    assert result.substeps_per_step > 0
+    assert result.replay_exact  # the bare mj_step loop ended in the env's state, bit for bit
+    assert result.substeps_per_step == SnowdriftConfig().control_ticks * SnowdriftConfig().control_substeps
     grid = bench.bench_grid(num_robots=2, batch_sizes=(bench.SCALING_BATCH,), target_seconds=0.005, repeats=1)
     assert "| 2 |" in bench.scaling_table([grid], [result])
     assert "yes" in bench.physics_table([result])
 
 
-def test_worker_and_trainer_benchmarks_return_rates():
+def test_worker_and_trainer_benchmarks_run():
     from irmarl.tools.bench import bench_physics_workers, bench_trainer
 
     rates = bench_physics_workers(num_envs=2, n_steps=1, repeats=1)
-    assert set(rates) == {1, 2} and min(rates.values()) > 0
-    assert bench_trainer(iterations=1) > 0
+    assert set(rates) == {1, 2} and all(math.isfinite(r) for r in rates.values())  # 1 and 2 worker processes
+    assert math.isfinite(bench_trainer(iterations=1))

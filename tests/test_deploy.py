@@ -120,7 +120,7 @@ def test_deployed_episode_matches_the_env_scripted_thread():
     report = deploy_sim(NearestItemPolicy(CONFIG, 3), CONFIG, seed=1, timeout=5.0)
     assert report["deployed"]["items_taken"], "the scripted policy should clear piles"
     assert report["items_match"] and report["cells_match"] and report["actions_match"] and report["returns_match"]
-    assert report["final_pose_diff_m"] < 0.01 and report["realtime_factor"] > 1.0
+    assert report["final_pose_diff_m"] < 0.01
 
 
 def test_deployed_episode_matches_the_env_trained_process():

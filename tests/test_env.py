@@ -5,7 +5,7 @@ import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 import irmarl
-from irmarl.games.constants import EAST, NUM_ACTIONS
+from irmarl.games.constants import EAST, NUM_ACTIONS, WEST
 
 CASES = [("ssg", "grid"), ("ssh", "grid"), ("ssg", "physics"), ("ssh", "physics")]
 
@@ -122,12 +122,11 @@ def test_physics_east_one_cell_through_wheels():
     wheels = [env.model.joint(f"robot_0/wheel_{side}").qposadr[0] for side in ("left", "right")]
     wheel_start = env.data.qpos[wheels].copy()
     cell = env.state.robot_cells[0, 0].copy()
-    if cell[1] == env.config.width - 1:
-        pytest.skip("spawned on the east wall")  # seed 0 does not; keeps the test honest if it changes
-    _, _, _, _, infos = env.step({"robot_0": EAST})
+    direction = 1 if cell[1] < env.config.width - 1 else -1  # on the east wall: west instead (seed 0 is not)
+    _, _, _, _, infos = env.step({"robot_0": EAST if direction == 1 else WEST})
     end = env.robot_poses()["robot_0"]
-    assert infos["robot_0"]["cell"] == (cell[0], cell[1] + 1)
-    assert end[0] - start[0] == pytest.approx(0.30, abs=0.03) and abs(end[1] - start[1]) < 0.03
+    assert infos["robot_0"]["cell"] == (cell[0], cell[1] + direction)
+    assert direction * (end[0] - start[0]) == pytest.approx(0.30, abs=0.03) and abs(end[1] - start[1]) < 0.03
     # it got there by rolling: the wheels turned about distance / radius (plus any turn in place)
     rolled = np.abs(env.data.qpos[wheels] - wheel_start)
     assert rolled.mean() > 0.8 * 0.30 / 0.033

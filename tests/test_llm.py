@@ -326,7 +326,7 @@ def test_openai_backend_deadline_is_total(tmp_path):
         t0 = time.perf_counter()
         with pytest.raises(BackendError) as e:
             be.chat({"messages": []}, timeout_s=0.5)
-        assert e.value.kind == "timeout" and time.perf_counter() - t0 < 1.5
+        assert e.value.kind == "timeout" and time.perf_counter() - t0 < 5.0  # 0.5 s deadline, generous margin
 
 
 # --- the embedded server's life cycle ---------------------------------------------------

@@ -96,6 +96,20 @@ def test_nan_raises_physics_error_naming_the_robot(world: PhysicsWorld, field: s
         world.drive(np.array([[0, 1], [0, 4]]))
 
 
+@pytest.mark.parametrize("path", ["drive", "step_tick"])
+def test_a_mujoco_warning_alone_raises_physics_error_naming_the_robot(world: PhysicsWorld, path: str) -> None:
+    """A NaN wheel command makes MuJoCo warn (mjWARN_BADCTRL) and zero the controls: the state stays
+    finite, so only the warning check can catch it."""
+    world.reset(np.array([[0, 0], [0, 4]]), ITEMS)
+    world.drive(np.array([[0, 1], [0, 4]]))
+    with pytest.raises(PhysicsError, match=r"control step \d .*robot_1; MuJoCo warnings: mjWARN_BADCTRL"):
+        if path == "drive":  # a target the controller cannot steer to
+            world.drive(np.array([[0, 1], [np.nan, 4]]))
+        else:  # the deployment loop's own wheel commands
+            world.step_tick(np.array([0.0, np.nan]), np.zeros(2))
+    assert np.isfinite(world.data.qpos).all() and np.isfinite(world.data.qvel).all()
+
+
 def test_same_inputs_give_identical_poses(world: PhysicsWorld) -> None:
     start, headings = np.array([[1, 1], [3, 3]]), np.array([0.3, -2.0])
     plan = [np.array([[1, 2], [3, 2]]), np.array([[2, 2], [2, 2]]), np.array([[2, 1], [2, 3]])]
@@ -136,9 +150,11 @@ def test_staghunt_world_runs_a_step() -> None:
                                   [[1, 0], [0, 3], [3, 0], [4, 3]])
 
 
-def test_benchmark_helper_reports_overhead() -> None:
+def test_benchmark_helper_replays_every_substep() -> None:
+    """The bare loop replays the wheel commands of every mj_step drive() made (no speed asserted:
+    the ratio is measured by the benchmark, in one run)."""
     from irmarl.tools.bench_util import time_drive_vs_bare
 
-    result = time_drive_vs_bare(CONFIG, ["pile", "pile"], n_steps=1, repeats=1)
+    result = time_drive_vs_bare(CONFIG, ["pile", "pile"], n_steps=2, repeats=1)
     assert result["substeps_per_step"] == CONFIG.control_ticks * CONFIG.control_substeps
-    assert result["ratio"] > 0.5 and result["mj_step_us"] > 0
+    assert result["ratio"] == result["drive_s_per_step"] / result["bare_s_per_step"]

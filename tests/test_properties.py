@@ -132,7 +132,6 @@ SPREADS = ["friction", "mass", "inertia", "wheel_radius", "wheel_separation", "m
        latency=st.tuples(st.integers(0, 30), st.integers(0, 30)), noise=st.floats(0.0, 0.01), seed=st.integers(0, 99))
 def test_valid_randomization_ranges_build_and_sample_inside(fields, latency, noise, seed):
     from irmarl.physics.randomize import ModelRandomizer
-    from irmarl.physics.world import PhysicsWorld
 
     lo, hi = sorted(latency)
     rc = RandomizationConfig(**fields, latency_min=lo, latency_max=hi, pose_noise_xy=noise, pose_noise_yaw=noise)
@@ -140,7 +139,12 @@ def test_valid_randomization_ranges_build_and_sample_inside(fields, latency, noi
     p = rand.sample(rc, np.random.default_rng(seed))
     assert np.all((p.latency >= lo) & (p.latency <= hi))
     assert np.all(np.abs(p.wheel_radius / rand.nominal_radius - 1) <= rc.wheel_radius + 1e-9)
-    assert abs(p.friction - 1) <= rc.friction + 1e-9 and isinstance(_small_world(), PhysicsWorld)
+    assert abs(p.friction - 1) <= rc.friction + 1e-9
+    for drawn, nominal, spread in [(p.mass_scale, 1.0, rc.mass), (p.inertia_scale, 1.0, rc.inertia),
+                                   (p.wheel_separation, rand.nominal_separation, rc.wheel_separation),
+                                   (p.motor_gain, rand.nominal_gain, rc.motor_gain),
+                                   (p.velocity_limit, rand.nominal_limit, rc.velocity_limit)]:
+        assert np.all(np.abs(drawn / nominal - 1) <= spread + 1e-9)
 
 
 _WORLD = []

@@ -10,7 +10,7 @@ import pytest
 import irmarl
 from irmarl.physics import constants as C
 from irmarl.games.config import ConfigError, SnowdriftConfig
-from irmarl.physics.randomize import ModelRandomizer, RandomizationConfig
+from irmarl.physics.randomize import RandomizationConfig
 from irmarl.physics.world import PhysicsWorld
 
 CONFIG = SnowdriftConfig(num_robots=2, num_piles=2, height=5, width=5, max_steps=6)
@@ -160,14 +160,20 @@ def test_evaluate_reports_tracking_with_and_without_randomization():
     from irmarl.training.evaluate import RandomPolicy, evaluate_randomized
     from irmarl.training.ippo import Args
 
-    rows = evaluate_randomized(RandomPolicy(2), CONFIG, Args(game="snowdrift"), episodes=1, seed=0)
+    from irmarl.training.evaluate import evaluate
+
+    args = Args(game="snowdrift")
+    rows = evaluate_randomized(RandomPolicy(2), CONFIG, args, episodes=1, seed=0)
     for key in ("nominal", "randomized"):
         row = rows[key]
         assert row["robot_actions"] == 2 * row["episode_length"]
         assert 0.0 <= row["tracking_error_mean"] <= row["tracking_error_max"] < C.CELL_SIZE / 2
         assert 0.0 <= row["miss_rate"] <= 1.0 and 0.0 <= row["move_miss_rate"] <= 1.0
-    assert rows["nominal"]["randomized"] is False and rows["randomized"]["randomized"] is True
-    assert rows["randomization"]["friction"] == RandomizationConfig().friction
+    # the nominal column is the plain physics evaluation; the randomized one drove other robots
+    assert rows["nominal"] == evaluate(RandomPolicy(2), CONFIG, args, "physics", episodes=1, seed=0)
+    assert rows["randomized"]["tracking_error_mean"] != rows["nominal"]["tracking_error_mean"]
+    # the same episodes: with the default ranges no move misses its cell, so the game is the same
+    assert rows["randomized"]["move_miss_rate"] == 0.0 and rows["randomized"]["return"] == rows["nominal"]["return"]
 
 
 def test_divergence_is_still_reported_when_randomized():
@@ -176,6 +182,6 @@ def test_divergence_is_still_reported_when_randomized():
     world = PhysicsWorld(CONFIG, ["pile", "pile"], RandomizationConfig())
     world.reset(START, ITEMS, rng=np.random.default_rng(0))
     world.data.qvel[world.model.joint("robot_0/wheel_left").dofadr[0]] = np.nan
+    assert world.params is not None  # this episode drew randomized robots, so drive() takes that path
     with pytest.raises(PhysicsError, match="robot_0"):
         world.drive(START)
-    assert isinstance(world._randomizer, ModelRandomizer)

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
-import shutil
 import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -102,8 +102,9 @@ def test_series_match_what_was_computed(physics_recording):
         np.testing.assert_allclose(values(rows, f"/rewards/raw/{a}", "Scalars:scalars"), raw[:, i])
         np.testing.assert_allclose(values(rows, f"/rewards/rescaled/{a}", "Scalars:scalars"), scaled[:, i])
         np.testing.assert_array_equal(values(rows, f"/action/{a}", "Scalars:scalars"), actions[:, i])
-        if f"/tracking_error/{a}:Scalars:scalars" in df:  # PhysicsWorld.last_tracking_error, when present
-            assert (values(rows, f"/tracking_error/{a}", "Scalars:scalars") < 0.15).all()
+        tracking = values(rows, f"/tracking_error/{a}", "Scalars:scalars")  # PhysicsWorld.last_tracking_error
+        np.testing.assert_allclose(tracking, np.concatenate([t.tracking[:, i] for t in traces]))
+        assert (tracking < 0.15).all()  # within half a cell of the target centre
         trail = df[f"/world/trails/{a}:LineStrips3D:strips"].iloc[len(traces[0].poses) - 1][0]
         assert len(trail) == len(traces[0].poses)  # the whole first episode's path
 
@@ -156,12 +157,13 @@ def test_record_cli_writes_a_laid_out_recording(tmp_path, capsys):
     df = read(out.parent)
     assert list(df["step"]) == list(range(5))
     assert "/world/items/item_5/geometry/capsules:Capsules3D:lengths" in df.columns  # a stag's antlers
-    exe = shutil.which("rerun")
-    if exe:  # the blueprint travels with the file
-        dump = subprocess.run([exe, "rrd", "print", "-vvv", str(out)], capture_output=True, text=True).stdout
-        assert "Blueprint" in dump
-        for view in ("3D", "TimeSeries", "TextLog"):
-            assert view in dump
+    # the blueprint travels with the file (rerun's CLI through this interpreter: a venv has no
+    # rerun on PATH)
+    dump = subprocess.run([sys.executable, "-m", "rerun", "rrd", "print", "-vvv", str(out)], capture_output=True,
+                          text=True, check=True).stdout
+    assert "Blueprint" in dump
+    for view in ("3D", "TimeSeries", "TextLog"):
+        assert view in dump
     assert cli(["replay", str(tmp_path / "missing.rrd")]) == 2
 
 
