@@ -1,12 +1,13 @@
-"""A tiny sweep on a local Ray instance: every trial's metrics exist, failures are reported."""
+"""A tiny sweep through the CLI on a local Ray instance: every trial's metrics exist, failures are reported."""
 
 import csv
 
 import pytest
 
+from irmarl.cli import main as cli
+from irmarl.experiments.sweep import load_sweep
 from irmarl.games.config import ConfigError
 from irmarl.training.runs import read_metrics
-from irmarl.experiments.sweep import load_sweep, run_sweep
 
 TINY = """
 name = "tiny"
@@ -23,27 +24,26 @@ num_minibatches = 2
 """
 
 
-def test_tiny_sweep_on_local_ray(tmp_path):
-    ray = pytest.importorskip("ray")
+def test_tiny_sweep_through_the_cli_on_local_ray(tmp_path, capsys):
+    """irmarl sweep FILE: a real local Ray instance runs every trial; a failing one is reported."""
+    pytest.importorskip("ray")
     spec = tmp_path / "sweep.toml"
     spec.write_text(TINY.format(runs=tmp_path / "runs"))
-    sweep = load_sweep(spec)
-    assert len(sweep.trials) == 4
+    assert len(load_sweep(spec).trials) == 4
     # a file where one trial's run directory should go makes that trial fail on every try
     blocker = tmp_path / "runs" / "tiny" / "ssg_irppo" / "seed2"
     blocker.parent.mkdir(parents=True)
     blocker.write_text("not a directory")
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    try:
-        rows = run_sweep(sweep)
-    finally:
-        ray.shutdown()
-    assert [r["status"] for r in rows] == ["ok", "ok", "ok", "failed"]
-    assert "seed2" in rows[3]["error"] or "Exists" in rows[3]["error"]
-    for r in rows[:3]:
-        assert len(read_metrics(tmp_path / r["run_dir"] / "metrics.csv")) == 2
+    assert cli(["sweep", str(spec), "--num_cpus", "2"]) == 1  # one trial failed
+    printed = capsys.readouterr().out
+    assert "3/4 trials ok" in printed and printed.count(" ok ") == 3 and printed.count(" failed ") == 1
     summary = list(csv.DictReader(open(tmp_path / "runs" / "tiny" / "summary.csv")))
-    assert [r["status"] for r in summary] == ["ok", "ok", "ok", "failed"]
+    assert [(r["config"], r["seed"], r["status"]) for r in summary] == [
+        ("ssg_ippo", "1", "ok"), ("ssg_ippo", "2", "ok"), ("ssg_irppo", "1", "ok"), ("ssg_irppo", "2", "failed")]
+    assert "seed2" in summary[3]["error"] or "Exists" in summary[3]["error"]
+    for r in summary[:3]:
+        rows = read_metrics(tmp_path / r["run_dir"] / "metrics.csv")
+        assert len(rows) == 2 and float(r["env_steps"]) == rows[-1]["global_step"] == 400  # 200 per iteration
     assert (tmp_path / "runs" / "tiny" / "summary.png").stat().st_size > 0
 
 
