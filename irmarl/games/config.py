@@ -12,35 +12,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from irmarl.games import constants as C
+from irmarl.validation import ConfigError, check_bool, check_choice, check_int, check_number
 
-
-class ConfigError(ValueError):
-    """A config field has a bad value. ``field`` names it."""
-
-    def __init__(self, field: str, message: str):
-        self.field = field
-        super().__init__(f"{field}: {message}")
-
-
-def _check_int(name: str, value: Any, low: int, high: int | None = None) -> None:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ConfigError(name, f"must be an integer, got {value!r}")
-    if value < low or (high is not None and value > high):
-        allowed = f">= {low}" if high is None else f"in [{low}, {high}]"
-        raise ConfigError(name, f"must be {allowed}, got {value}")
-
-
-def _check_float(name: str, value: Any, low: float, high: float | None = None,
-                 low_open: bool = False) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(name, f"must be a number, got {value!r}")
-    if value != value or value in (float("inf"), float("-inf")):
-        raise ConfigError(name, f"must be finite, got {value}")
-    too_low = value <= low if low_open else value < low
-    if too_low or (high is not None and value > high):
-        lo = f"> {low}" if low_open else f">= {low}"
-        raise ConfigError(name, f"must be {lo}" + ("" if high is None else f" and <= {high}")
-                          + f", got {value}")
+OBSERVATIONS = ("global", "local")
 
 
 @dataclass(frozen=True)
@@ -76,18 +50,16 @@ class WorldConfig:
         return 0
 
     def validate(self) -> None:
-        _check_int("num_robots", self.num_robots, 1, 1024)
-        _check_int("height", self.height, 2, 1024)
-        _check_int("width", self.width, 2, 1024)
-        _check_int("max_steps", self.max_steps, 1)
-        if not isinstance(self.observe_reputations, bool):
-            raise ConfigError("observe_reputations", f"must be a bool, got {self.observe_reputations!r}")
-        if self.observation not in ("global", "local"):
-            raise ConfigError("observation", f"must be 'global' or 'local', got {self.observation!r}")
-        _check_int("view_radius", self.view_radius, 1, 32)
-        _check_float("physics_timestep", self.physics_timestep, 0.0, 0.05, low_open=True)
-        _check_int("control_substeps", self.control_substeps, 1, 1000)
-        _check_float("control_period", self.control_period, 0.0, 60.0, low_open=True)
+        check_int("num_robots", self.num_robots, 1, 1024)
+        check_int("height", self.height, 2, 1024)
+        check_int("width", self.width, 2, 1024)
+        check_int("max_steps", self.max_steps, 1)
+        check_bool("observe_reputations", self.observe_reputations)
+        check_choice("observation", self.observation, OBSERVATIONS)
+        check_int("view_radius", self.view_radius, 1, 32)
+        check_number("physics_timestep", self.physics_timestep, 0.0, 0.05, low_open=True)
+        check_int("control_substeps", self.control_substeps, 1, 1000)
+        check_number("control_period", self.control_period, 0.0, 60.0, low_open=True)
         tick = self.physics_timestep * self.control_substeps
         if self.control_period < tick:
             raise ConfigError("control_period", f"must be >= physics_timestep * control_substeps"
@@ -139,9 +111,9 @@ class SnowdriftConfig(WorldConfig):
         return "num_piles"
 
     def validate(self) -> None:
-        _check_int("num_piles", self.num_piles, 1, 4096)
-        _check_float("benefit", self.benefit, 0.0, 1e6)
-        _check_float("cost", self.cost, 0.0, 1e6)
+        check_int("num_piles", self.num_piles, 1, 4096)
+        check_number("benefit", self.benefit, 0.0, 1e6)
+        check_number("cost", self.cost, 0.0, 1e6)
         super().validate()
 
 
@@ -182,14 +154,14 @@ class StagHuntConfig(WorldConfig):
         return "num_hares"
 
     def validate(self) -> None:
-        _check_int("num_hares", self.num_hares, 0, 4096)
-        _check_int("num_stags", self.num_stags, 0, 4096)
+        check_int("num_hares", self.num_hares, 0, 4096)
+        check_int("num_stags", self.num_stags, 0, 4096)
         if self.num_hares + self.num_stags == 0:
             raise ConfigError("num_stags", "num_hares + num_stags must be >= 1, got 0")
-        _check_float("hare_reward", self.hare_reward, 0.0, 1e6)
-        _check_float("stag_reward", self.stag_reward, 0.0, 1e6)
-        _check_int("stag_min_hunters", self.stag_min_hunters, 1, 1024)
-        _check_int("stag_reach", self.stag_reach, 0, 2)
+        check_number("hare_reward", self.hare_reward, 0.0, 1e6)
+        check_number("stag_reward", self.stag_reward, 0.0, 1e6)
+        check_int("stag_min_hunters", self.stag_min_hunters, 1, 1024)
+        check_int("stag_reach", self.stag_reach, 0, 2)
         super().validate()
         if self.stag_reach == 0 and self.stag_min_hunters > 1 and self.num_stags > 0:
             raise ConfigError("stag_reach", "must be >= 1 when stag_min_hunters > 1: robots never share "

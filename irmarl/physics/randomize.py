@@ -38,7 +38,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from irmarl.games.config import ConfigError, _check_float, _check_int
+from irmarl.validation import ConfigError, check_int, check_number
 
 _SPREADS = {  # field -> highest allowed relative spread
     "friction": 0.9,
@@ -83,14 +83,14 @@ class RandomizationConfig:
 
     def validate(self) -> None:
         for name, high in _SPREADS.items():
-            _check_float(name, getattr(self, name), 0.0, high)
-        _check_int("latency_min", self.latency_min, 0, 1000)
-        _check_int("latency_max", self.latency_max, 0, 1000)
+            check_number(name, getattr(self, name), 0.0, high)
+        check_int("latency_min", self.latency_min, 0, 1000)
+        check_int("latency_max", self.latency_max, 0, 1000)
         if self.latency_max < self.latency_min:
             raise ConfigError("latency_max", f"must be >= latency_min = {self.latency_min}, "
                               f"got {self.latency_max}")
-        _check_float("pose_noise_xy", self.pose_noise_xy, 0.0, 0.05)
-        _check_float("pose_noise_yaw", self.pose_noise_yaw, 0.0, 0.5)
+        check_number("pose_noise_xy", self.pose_noise_xy, 0.0, 0.05)
+        check_number("pose_noise_yaw", self.pose_noise_yaw, 0.0, 0.5)
 
     @classmethod
     def none(cls) -> "RandomizationConfig":

@@ -8,34 +8,13 @@ of the config (and of the norm) cannot leak it.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 from typing import Any
 
-from irmarl.games.config import ConfigError
+from irmarl.validation import ConfigError, check_bool, check_choice, check_int, check_number, check_str
 
 BACKENDS = ("embedded", "openai")
 SCORINGS = ("generate", "yes_probability")
-
-
-def _check_number(name: str, value: Any, low: float, high: float | None = None, low_open: bool = False) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ConfigError(name, f"must be a finite number, got {value!r}")
-    if (value <= low if low_open else value < low) or (high is not None and value > high):
-        lo = f"> {low}" if low_open else f">= {low}"
-        raise ConfigError(name, f"must be {lo}" + ("" if high is None else f" and <= {high}") + f", got {value}")
-
-
-def _check_int(name: str, value: Any, low: int, high: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ConfigError(name, f"must be an integer, got {value!r}")
-    if not low <= value <= high:
-        raise ConfigError(name, f"must be in [{low}, {high}], got {value}")
-
-
-def _check_str(name: str, value: Any) -> None:
-    if not isinstance(value, str):
-        raise ConfigError(name, f"must be a string, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -108,12 +87,10 @@ class LLMConfig:
         self.validate()
 
     def validate(self) -> None:
-        if self.backend not in BACKENDS:
-            raise ConfigError("backend", f"must be one of {BACKENDS}, got {self.backend!r}")
-        if self.scoring not in SCORINGS:
-            raise ConfigError("scoring", f"must be one of {SCORINGS}, got {self.scoring!r}")
+        check_choice("backend", self.backend, BACKENDS)
+        check_choice("scoring", self.scoring, SCORINGS)
         for name in ("model", "base_url", "api_key_env", "cache_dir", "norm_text"):
-            _check_str(name, getattr(self, name))
+            check_str(name, getattr(self, name))
         if self.backend == "openai":
             if not self.base_url.startswith(("http://", "https://")):
                 raise ConfigError("base_url", f"must start with http:// or https:// for backend 'openai', "
@@ -123,25 +100,22 @@ class LLMConfig:
         if self.api_key_env and not self.api_key_env.replace("_", "").isalnum():
             raise ConfigError("api_key_env", "must be an environment variable NAME (letters, digits, _), "
                                              "not a key")
-        _check_number("timeout_s", self.timeout_s, 0.0, 3600.0, low_open=True)
-        _check_int("max_retries", self.max_retries, 0, 10)
-        _check_number("backoff_s", self.backoff_s, 0.0, 60.0)
-        _check_number("threshold", self.threshold, 0.0, 1.0)
-        if not isinstance(self.binary, bool):
-            raise ConfigError("binary", f"must be a bool, got {self.binary!r}")
-        for name in ("cache", "examples", "batch_context", "generate_batch"):
-            if not isinstance(getattr(self, name), bool):
-                raise ConfigError(name, f"must be a bool, got {getattr(self, name)!r}")
-        _check_int("every_k_episodes", self.every_k_episodes, 0, 10**9)
-        _check_number("temperature", self.temperature, 0.0, 2.0)
-        _check_int("seed", self.seed, 0, 2**31 - 1)
-        _check_int("max_tokens", self.max_tokens, 16, 32768)
-        _check_int("reason_chars", self.reason_chars, 8, 1000)
-        _check_int("threads", self.threads, 1, 256)
-        _check_int("context", self.context, 256, 131072)
-        _check_number("startup_timeout_s", self.startup_timeout_s, 0.0, 3600.0, low_open=True)
-        _check_int("breaker_failures", self.breaker_failures, 1, 10**6)
-        _check_int("breaker_cooldown", self.breaker_cooldown, 0, 10**6)
+        check_number("timeout_s", self.timeout_s, 0.0, 3600.0, low_open=True)
+        check_int("max_retries", self.max_retries, 0, 10)
+        check_number("backoff_s", self.backoff_s, 0.0, 60.0)
+        check_number("threshold", self.threshold, 0.0, 1.0)
+        for name in ("binary", "cache", "examples", "batch_context", "generate_batch"):
+            check_bool(name, getattr(self, name))
+        check_int("every_k_episodes", self.every_k_episodes, 0, 10**9)
+        check_number("temperature", self.temperature, 0.0, 2.0)
+        check_int("seed", self.seed, 0, 2**31 - 1)
+        check_int("max_tokens", self.max_tokens, 16, 32768)
+        check_int("reason_chars", self.reason_chars, 8, 1000)
+        check_int("threads", self.threads, 1, 256)
+        check_int("context", self.context, 256, 131072)
+        check_number("startup_timeout_s", self.startup_timeout_s, 0.0, 3600.0, low_open=True)
+        check_int("breaker_failures", self.breaker_failures, 1, 10**6)
+        check_int("breaker_cooldown", self.breaker_cooldown, 0, 10**6)
 
     def replace(self, **changes: Any) -> "LLMConfig":
         return dataclasses.replace(self, **changes)
