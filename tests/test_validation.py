@@ -4,6 +4,9 @@ import math
 
 import pytest
 
+import irmarl
+from irmarl.envs.batched_physics import BatchedPhysicsEnv
+from irmarl.envs.grid import BatchedGridEnv
 from irmarl.games.config import SnowdriftConfig
 from irmarl.games.rules import check_actions
 from irmarl.ir.llm.config import LLMConfig
@@ -55,6 +58,12 @@ def test_bools_and_choices():
     (lambda: LLMConfig(cache="yes"), "cache"),
     (lambda: LLMConfig(timeout_s=0.0), "timeout_s"),
     (lambda: LLMConfig(scoring="vote"), "scoring"),
+    (lambda: BatchedGridEnv(SnowdriftConfig(), num_envs=0), "num_envs"),
+    (lambda: BatchedGridEnv(SnowdriftConfig(), num_envs=True), "num_envs"),
+    (lambda: BatchedPhysicsEnv(SnowdriftConfig(), 2, workers=0), "workers"),
+    (lambda: irmarl.make_env("ssg", backend="unity"), "backend"),
+    (lambda: irmarl.make_env("ssg", render_mode="human"), "render_mode"),
+    (lambda: irmarl.make_env("ssg", randomization=RandomizationConfig()), "randomization"),
 ])
 def test_every_config_and_setting_raises_a_config_error_naming_the_field(build, field):
     err = refused(build)

@@ -2,15 +2,16 @@
 
 :class:`GridRuntime` is the pure logic (no I/O, no clock): every control tick
 it takes each robot's pose (x, y, yaw) and returns a :class:`Twist` per robot.
-At the start of each control period (``config.control_ticks`` ticks) it maps
-the poses to cells (:func:`irmarl.physics.geometry.xy_to_cell`), scores the step with
-the game's rules (so it tracks which items are left and the returns), builds
-the observations (:class:`irmarl.games.obs.ObservationBuilder`, with the current
-reputations when the policy reads them), asks the policy for the grid actions
-and turns them into target cells with :func:`irmarl.games.rules.move_robots`. Within
-the period every tick drives each robot to its target cell centre with the same
-pursuit law as the physics backend (:func:`irmarl.physics.controller.pursuit`)
-and emits ``(linear.x, angular.z)``; wheel speeds are the base's business.
+It runs the envs' step pipeline (:class:`irmarl.games.step.StepPipeline`) with the
+real robots as the backend that realises the moves, split at the control periods:
+at the start of each period (``config.control_ticks`` ticks) it maps the poses to
+cells (:func:`irmarl.physics.geometry.xy_to_cell`) and scores the step that just
+ended (so it tracks which items are left and the returns), builds the observations
+(with the current reputations when the policy reads them), asks the policy for the
+grid actions and turns them into target cells. Within the period every tick drives
+each robot to its target cell centre with the same pursuit law as the physics backend
+(:func:`irmarl.physics.controller.pursuit`) and emits ``(linear.x, angular.z)``;
+wheel speeds are the base's business.
 
 :class:`DeploymentLoop` connects a runtime to a :class:`~irmarl.deploy.transport.Transport`:
 lockstep (one command set per pose set, for simulated robots running faster
@@ -29,9 +30,10 @@ from irmarl.games.constants import ACTION_DELTAS, STAY
 from irmarl.deploy.messages import PoseReport, Twist, TwistCommand
 from irmarl.deploy.transport import Transport
 from irmarl.physics.geometry import cell_to_xy, xy_to_cell
-from irmarl.games.obs import ObservationBuilder
+from irmarl.games.rules import GameState, check_actions
+from irmarl.games.step import StepPipeline
 from irmarl.physics import controller
-from irmarl.games.rules import GameState, check_actions, make_game, move_robots
+from irmarl.validation import ConfigError
 
 
 class DeploymentTimeout(RuntimeError):
@@ -67,9 +69,9 @@ class GridRuntime:
     def __init__(self, policy, config: WorldConfig, item_cells, *, greedy: bool = True, seed: int = 0,
                  reputations=None, gains: controller.PursuitGains = controller.DEFAULT_GAINS):
         self.policy, self.config, self.greedy, self.gains = policy, config, greedy, gains
-        self.game = make_game(config)
+        self.pipeline = StepPipeline(config)
+        self.game, self.observe = self.pipeline.game, self.pipeline.observe_fn
         self.item_cells = np.asarray(item_cells, dtype=np.int64).reshape(len(self.game.item_kinds), 2)
-        self.observe = ObservationBuilder(config, self.game.item_kinds)
         self.rng = np.random.default_rng(seed)
         self.reputations = np.ones(config.num_robots, np.float32)
         if reputations is not None:
@@ -105,20 +107,20 @@ class GridRuntime:
         self.tick, self.done = 0, False
 
     def observations(self) -> np.ndarray:
-        s = self.state
-        return self.observe(s.robot_cells, s.item_cells, s.item_alive, s.steps, self.reputations[None])[0]
+        return self.pipeline.observe(self.state, self.reputations[None])[0]
 
     def _choose(self) -> None:
         actions = self.policy(self.observations(), self.rng, self.greedy)
         actions = check_actions(np.asarray(actions).reshape(1, -1), (1, self.config.num_robots))
         cfg = self.config
-        self.targets = move_robots(self.state.robot_cells, actions, cfg.height, cfg.width)[0]
+        self.targets = self.pipeline.targets(self.state, actions)[0]
         self._targets_xy = cell_to_xy(self.targets, cfg.height, cfg.width).astype(np.float64)
         self.log.actions.append(actions[0])
 
     def _end_period(self, poses: np.ndarray) -> None:
+        """The robots realised the period's moves: score the cells they are in."""
         cells = xy_to_cell(poses[:, :2], self.config.height, self.config.width)
-        outcome = self.game.resolve(self.state, cells[None])
+        outcome = self.pipeline.score(self.state, cells[None])
         self.log.cells.append(cells)
         self.log.rewards.append(outcome.rewards[0].copy())
         self.log.item_alive = self.state.item_alive[0].copy()
@@ -150,7 +152,7 @@ class NearestItemPolicy:
 
     def __init__(self, config: WorldConfig, num_items: int):
         if config.observation != "global":
-            raise ValueError("NearestItemPolicy: needs observation = 'global'")
+            raise ConfigError("observation", "NearestItemPolicy reads global observations, got 'local'")
         self.n, self.m = config.num_robots, num_items
         self.scale = np.array([max(config.height - 1, 1), max(config.width - 1, 1)], np.float64)
 
@@ -248,9 +250,4 @@ class DeploymentLoop:
         return rt.log
 
 
-def twist_array(twists: list[Twist]) -> np.ndarray:
-    """(N, 2) array of (linear.x, angular.z)."""
-    return np.array([[t.linear.x, t.angular.z] for t in twists], dtype=np.float64)
-
-
-__all__ = ["DeploymentLoop", "DeploymentTimeout", "EpisodeLog", "GridRuntime", "NearestItemPolicy", "twist_array"]
+__all__ = ["DeploymentLoop", "DeploymentTimeout", "EpisodeLog", "GridRuntime", "NearestItemPolicy"]

@@ -1,8 +1,9 @@
 """B physics worlds stepped together, spread over worker processes (one per core).
 
 The same interface as :class:`irmarl.envs.grid.BatchedGridEnv`, so a trainer or an
-evaluation can use either: rules and observations run vectorized over all
-worlds in the calling process; each worker process owns a fixed slice of the
+evaluation can use either: it is that env with the step pipeline's backend hooks
+(irmarl.games.step) replaced, so rules and observations run vectorized over all
+worlds in the calling process, and each worker process owns a fixed slice of the
 MuJoCo worlds and runs their control periods. ``mujoco.mj_step`` holds the
 GIL (measured: two threads stepping two worlds ran 0.8x the speed of one), so
 threads cannot use both cores; processes can. Only the target and reached
@@ -16,10 +17,11 @@ from typing import Sequence
 
 import numpy as np
 
+from irmarl.envs.grid import BatchedGridEnv
+from irmarl.games import seeding
 from irmarl.games.config import WorldConfig
-from irmarl.envs.grid import BatchedGridEnv, BatchStep
 from irmarl.physics.world import PhysicsError, PhysicsWorld
-from irmarl.games.rules import check_actions, move_robots
+from irmarl.validation import check_int
 
 
 class _Slice:
@@ -64,17 +66,16 @@ class BatchedPhysicsEnv(BatchedGridEnv):
     """``num_envs`` MuJoCo worlds with auto-reset; ``workers`` > 1 runs them in that many processes."""
 
     def __init__(self, config: WorldConfig, num_envs: int, seed: int = 0, workers: int = 2):
-        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-            raise ValueError(f"workers: must be an integer >= 1, got {workers!r}")
+        self._conns, self._procs = [], []  # first: close() (and __del__) must work on a refused config
+        check_int("workers", workers, 1)
         super().__init__(config, num_envs, seed)
         self.workers = min(workers, num_envs)
-        self.heading_rng = np.random.default_rng([seed, 1])
+        self.heading_rng = seeding.heading_rng(seed)
         self._slices = [s for s in np.array_split(np.arange(num_envs), self.workers) if len(s)]
         # world b lives in slice _slice_of[b] at position _local_of[b]
         self._slice_of = np.concatenate([np.full(len(s), k) for k, s in enumerate(self._slices)])
         self._local_of = np.concatenate([np.arange(len(s)) for s in self._slices])
         self._local: _Slice | None = None
-        self._conns, self._procs = [], []
         if self.workers == 1:
             self._local = _Slice(config, self.game.item_kinds, self._slices[0])
         else:
@@ -107,7 +108,7 @@ class BatchedPhysicsEnv(BatchedGridEnv):
     def _reset_worlds(self, idx: np.ndarray) -> None:
         jobs = [[] for _ in self._slices]
         for b in idx:
-            headings = self.heading_rng.uniform(-np.pi, np.pi, self.num_robots)
+            headings = seeding.initial_headings(self.heading_rng, self.num_robots)
             jobs[self._slice_of[b]].append((self._local_of[b], self.state.robot_cells[b],
                                             self.state.item_cells[b], headings))
         if any(jobs):
@@ -117,27 +118,17 @@ class BatchedPhysicsEnv(BatchedGridEnv):
         """(B, N, 2) cells read from every world's real robot poses."""
         return np.concatenate(self._broadcast([("cells", None) for _ in self._slices]))
 
-    # --- the env ----------------------------------------------------------------------
-    def reset(self) -> np.ndarray:
-        obs = super().reset()
-        self._reset_worlds(np.arange(self.num_envs))
-        return obs
+    # --- the step pipeline's backend hooks --------------------------------------------
+    def realise(self, targets: np.ndarray) -> np.ndarray:
+        """Drive every world's robots toward ``targets`` (all slices at once); the cells they reached."""
+        return np.concatenate(self._broadcast([("drive", targets[index]) for index in self._slices]))
 
-    def step(self, actions: np.ndarray) -> BatchStep:
-        actions = check_actions(actions, (self.num_envs, self.num_robots))
-        cfg = self.config
-        targets = move_robots(self.state.robot_cells, actions, cfg.height, cfg.width)
-        reached = np.concatenate(self._broadcast([("drive", targets[index]) for index in self._slices]))
-        outcome = self.game.resolve(self.state, reached)
+    def remove_items(self, taken: np.ndarray) -> None:
+        """Hide the taken items in their worlds."""
         hides = [[] for _ in self._slices]
-        for b, k in zip(*np.nonzero(outcome.items_taken)):
+        for b, k in zip(*np.nonzero(taken)):
             hides[self._slice_of[b]].append((self._local_of[b], int(k)))
-        done = outcome.terminated | outcome.truncated
-        if any(hides):
-            self._broadcast([("hide", h) for h in hides])
-        self.game.reset_where(self.state, done, self.rng)
-        self._reset_worlds(np.flatnonzero(done))
-        return BatchStep(obs=self.observe(), outcome=outcome, done=done)
+        self._broadcast([("hide", h) for h in hides])
 
     def close(self) -> None:
         for conn, proc in zip(self._conns, self._procs):

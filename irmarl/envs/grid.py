@@ -1,8 +1,8 @@
 """Batched pure-grid backend: B worlds stepped together in numpy arrays.
 
-This is the training default. It runs the same rules and builds the same
-observations as the PettingZoo env (irmarl.envs.parallel_env), without a Python loop over
-worlds or robots, and resets finished worlds automatically.
+This is the training default. It runs the same step pipeline (irmarl.games.step) as
+the PettingZoo env (irmarl.envs.parallel_env), without a Python loop over worlds or
+robots, and resets finished worlds automatically.
 """
 
 from __future__ import annotations
@@ -11,9 +11,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from irmarl.games import seeding
 from irmarl.games.config import WorldConfig
-from irmarl.games.obs import ObservationBuilder
-from irmarl.games.rules import StepOutcome, check_actions, make_game, move_robots
+from irmarl.games.rules import StepOutcome
+from irmarl.games.step import StepPipeline
+from irmarl.validation import check_int
 
 
 @dataclass
@@ -29,35 +31,43 @@ class BatchedGridEnv:
     """``num_envs`` copies of one game on the grid, with auto-reset."""
 
     def __init__(self, config: WorldConfig, num_envs: int, seed: int = 0):
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
-            raise ValueError(f"num_envs: must be an integer >= 1, got {num_envs!r}")
+        check_int("num_envs", num_envs, 1)
         self.config = config
-        self.game = make_game(config)
+        self.pipeline = StepPipeline(config)
+        self.game = self.pipeline.game
         self.num_envs = num_envs
         self.num_robots = config.num_robots
-        self.observe_fn = ObservationBuilder(config, self.game.item_kinds)
-        self.obs_dim = self.observe_fn.size
-        self.rng = np.random.default_rng(seed)
+        self.obs_dim = self.pipeline.obs_size
+        self.rng = seeding.layout_rng(seed)
         self.reputations = np.ones((num_envs, config.num_robots), dtype=np.float32)
         self.state = self.game.reset(self.rng, num_envs)
 
     def reset(self) -> np.ndarray:
         self.state = self.game.reset(self.rng, self.num_envs)
+        self._reset_worlds(np.arange(self.num_envs))
         return self.observe()
 
     def observe(self) -> np.ndarray:
-        s = self.state
-        return self.observe_fn(s.robot_cells, s.item_cells, s.item_alive, s.steps, self.reputations)
+        return self.pipeline.observe(self.state, self.reputations)
 
     def set_reputations(self, reputations: np.ndarray) -> None:
         """Reputations shown in observations (when the config observes them), shape (B, N) or (N,)."""
         self.reputations[...] = reputations
 
     def step(self, actions: np.ndarray) -> BatchStep:
-        actions = check_actions(actions, (self.num_envs, self.num_robots))
-        cfg = self.config
-        new_cells = move_robots(self.state.robot_cells, actions, cfg.height, cfg.width)
-        outcome = self.game.resolve(self.state, new_cells)
+        outcome = self.pipeline.step(self.state, actions, backend=self)
         done = outcome.terminated | outcome.truncated
         self.game.reset_where(self.state, done, self.rng)
+        self._reset_worlds(np.flatnonzero(done))
         return BatchStep(obs=self.observe(), outcome=outcome, done=done)
+
+    # --- the pipeline's backend hooks (irmarl.games.step.Realiser) and the auto-reset's ---------
+    def realise(self, targets: np.ndarray) -> np.ndarray:
+        """On the grid the robots are where the rules send them."""
+        return targets
+
+    def remove_items(self, taken: np.ndarray) -> None:
+        """Taken items are only flags in the state on the grid."""
+
+    def _reset_worlds(self, idx: np.ndarray) -> None:
+        """Worlds ``idx`` were just laid out anew in ``self.state`` (a simulating backend follows)."""

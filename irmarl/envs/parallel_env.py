@@ -14,13 +14,15 @@
 
 The grid backend moves robots to their target cells directly. The physics
 backend drives TurtleBot3 Burgers there with wheel velocity commands and reads
-each robot's cell from its real pose after the control period. Both use the
-same rules object (irmarl.games.rules), so a policy runs on either unchanged.
+each robot's cell from its real pose after the control period. Both run the
+same step pipeline (irmarl.games.step) and differ only in how the target cells
+are realised, so a policy runs on either unchanged.
 The env does no file I/O and knows nothing of training.
 
 ``randomization`` (physics backend only; off by default) takes an
 :class:`irmarl.physics.randomize.RandomizationConfig`: each episode then draws
-its robots and floor from a generator seeded by ``reset(seed=...)``.
+its robots and floor from a generator seeded by ``reset(seed=...)`` (the seed
+contract, irmarl.games.seeding).
 """
 
 from __future__ import annotations
@@ -32,12 +34,28 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from irmarl.games import seeding
 from irmarl.games.config import WorldConfig
 from irmarl.games.constants import NUM_ACTIONS
-from irmarl.games.obs import ObservationBuilder
-from irmarl.games.rules import check_actions, make_game, move_robots
+from irmarl.games.step import GRID, StepPipeline
+from irmarl.validation import ConfigError, check_choice
 
 BACKENDS = ("grid", "physics")
+RENDER_MODES = (None, "rgb_array")
+
+
+class _OneWorld:
+    """The physics backend's hooks of the step pipeline: drive the robots of the one world."""
+
+    def __init__(self, world):
+        self.world = world
+
+    def realise(self, targets: np.ndarray) -> np.ndarray:
+        return self.world.drive(targets[0])[None]
+
+    def remove_items(self, taken: np.ndarray) -> None:
+        for k in np.flatnonzero(taken[0]):
+            self.world.hide_item(int(k))
 
 
 class IRMarlEnv(ParallelEnv):
@@ -46,32 +64,29 @@ class IRMarlEnv(ParallelEnv):
 
     def __init__(self, config: WorldConfig, backend: str = "grid", render_mode: str | None = None,
                  randomization=None):
-        if backend not in BACKENDS:
-            raise ValueError(f"backend: must be one of {BACKENDS}, got {backend!r}")
+        check_choice("backend", backend, BACKENDS)
         if randomization is not None and backend != "physics":
-            raise ValueError("randomization: only the physics backend can be randomized")
+            raise ConfigError("randomization", "only the physics backend can be randomized")
+        check_choice("render_mode", render_mode, RENDER_MODES)
         self.randomization = randomization
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode: must be None or 'rgb_array', got {render_mode!r}")
         self.config = config
         self.backend = backend
         self.render_mode = render_mode
-        self.game = make_game(config)
+        self.pipeline = StepPipeline(config)
+        self.game = self.pipeline.game
         self.possible_agents = [f"robot_{i}" for i in range(config.num_robots)]
         self.agents: list[str] = []
-        self._observe = ObservationBuilder(config, self.game.item_kinds)
-        dim = self._observe.size
-        self._obs_space = spaces.Box(-1.0, 1.0, shape=(dim,), dtype=np.float32)
+        self._obs_space = spaces.Box(-1.0, 1.0, shape=(self.pipeline.obs_size,), dtype=np.float32)
         self._act_space = spaces.Discrete(NUM_ACTIONS)
         self.reputations = np.ones(config.num_robots, dtype=np.float32)
-        self._rng = np.random.default_rng()
-        self._heading_rng = np.random.default_rng()  # separate, so both backends lay out alike
-        self._rand_rng = np.random.default_rng()  # domain randomization draws (physics, if on)
+        self._seed(None)
         self.state = None
         self._world = None  # PhysicsWorld: simulated (physics) or drawn (grid)
         self._renderer = None
+        self._backend = GRID
         if backend == "physics":
             self._world = self._make_world()
+            self._backend = _OneWorld(self._world)
 
     # --- spaces (one object per agent, cached) ---------------------------------
     @functools.lru_cache(maxsize=None)
@@ -119,15 +134,19 @@ class IRMarlEnv(ParallelEnv):
         self.reputations = reputations
 
     # --- episode ------------------------------------------------------------------
+    def _seed(self, seed: int | None) -> None:
+        """The three streams of the seed contract (irmarl.games.seeding); None: fresh entropy."""
+        self._rng = seeding.layout_rng(seed)
+        self._heading_rng = seeding.heading_rng(seed)  # separate, so both backends lay out alike
+        self._rand_rng = seeding.randomization_rng(seed)  # domain randomization draws (physics, if on)
+
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is not None:
-            self._rng = np.random.default_rng(seed)
-            self._heading_rng = np.random.default_rng([seed, 1])
-            self._rand_rng = np.random.default_rng([seed, 2])
+            self._seed(seed)
         self.state = self.game.reset(self._rng, 1)
         self.agents = list(self.possible_agents)
         if self.backend == "physics":
-            headings = self._heading_rng.uniform(-np.pi, np.pi, self.config.num_robots)
+            headings = seeding.initial_headings(self._heading_rng, self.config.num_robots)
             if self.randomization is None:
                 self._world.reset(self.state.robot_cells[0], self.state.item_cells[0], headings)
             else:
@@ -146,15 +165,7 @@ class IRMarlEnv(ParallelEnv):
         unknown = [a for a in actions if a not in self.possible_agents]
         if unknown:
             raise ValueError(f"actions: unknown agents {unknown}")
-        acts = check_actions(np.array([[actions[a] for a in self.agents]]), (1, len(self.agents)))
-        cfg = self.config
-        targets = move_robots(self.state.robot_cells, acts, cfg.height, cfg.width)
-        if self.backend == "physics":
-            targets = self._world.drive(targets[0])[None]
-        outcome = self.game.resolve(self.state, targets)
-        if self.backend == "physics":
-            for k in np.flatnonzero(outcome.items_taken[0]):
-                self._world.hide_item(int(k))
+        outcome = self.pipeline.step(self.state, np.array([[actions[a] for a in self.agents]]), self._backend)
         obs = self._observations()
         rewards = {a: float(outcome.rewards[0, i]) for i, a in enumerate(self.agents)}
         term, trunc = bool(outcome.terminated[0]), bool(outcome.truncated[0])
@@ -171,8 +182,7 @@ class IRMarlEnv(ParallelEnv):
         return obs, rewards, terminations, truncations, infos
 
     def _observations(self) -> dict[str, np.ndarray]:
-        s = self.state
-        obs = self._observe(s.robot_cells, s.item_cells, s.item_alive, s.steps, self.reputations[None])[0]
+        obs = self.pipeline.observe(self.state, self.reputations[None])[0]
         return {a: obs[i] for i, a in enumerate(self.possible_agents) if a in self.agents}
 
     # --- rendering --------------------------------------------------------------------

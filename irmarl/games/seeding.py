@@ -1,0 +1,61 @@
+"""The seed contract: how one integer seed becomes every random stream of irmarl.
+
+An env reset with ``seed`` lays out the grid from :func:`layout_rng`, turns the
+physics robots from :func:`heading_rng` and draws domain randomization from
+:func:`randomization_rng`. The streams are separate so that the grid and physics
+backends lay out the same episode from the same seed (the grid backend never draws
+headings), and switching randomization on changes neither layout nor headings.
+A batched env seeded with ``seed`` uses the same layout and heading streams for
+all of its worlds, one draw after the other.
+
+Evaluation, training recordings and the trainer derive their own seeds here too, so
+changing a rule in one place changes it everywhere. The numbers are the ones every
+result in the README was produced with: changing them changes those results.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+EVALUATION_SEED_STRIDE = 100_003
+"""Episode k of an evaluation with seed s resets with s * stride + k (runs with different seeds
+share no episode while k < stride)."""
+RECORDING_SEED_STRIDE = 1_000_003
+"""The evaluation episode a training recording plays at iteration i of seed s uses s * stride + i."""
+REPUTATION_SEED_OFFSET = 10_000
+"""The trainer's initial reputations are drawn from seed + offset, apart from the layout stream."""
+
+
+def layout_rng(seed: int | None) -> np.random.Generator:
+    """Robot and item cells of each episode (both backends)."""
+    return np.random.default_rng(seed)
+
+
+def heading_rng(seed: int | None) -> np.random.Generator:
+    """The physics robots' initial headings."""
+    return np.random.default_rng(None if seed is None else [seed, 1])
+
+
+def randomization_rng(seed: int | None) -> np.random.Generator:
+    """Domain randomization draws and pose noise (physics, when randomization is on)."""
+    return np.random.default_rng(None if seed is None else [seed, 2])
+
+
+def initial_headings(rng: np.random.Generator, num_robots: int) -> np.ndarray:
+    """One heading per robot, uniform in [-pi, pi) (yaw 0 faces east)."""
+    return rng.uniform(-np.pi, np.pi, num_robots)
+
+
+def evaluation_episode_seed(seed: int, episode: int) -> int:
+    """The reset seed of episode ``episode`` of an evaluation run with ``seed``."""
+    return seed * EVALUATION_SEED_STRIDE + episode
+
+
+def recording_episode_seed(seed: int, iteration: int) -> int:
+    """The reset seed of the evaluation episode a training recording plays at ``iteration``."""
+    return seed * RECORDING_SEED_STRIDE + iteration
+
+
+def reputation_rng(seed: int) -> np.random.Generator:
+    """The trainer's stream for initial reputations (``initial_reputation = "random"``)."""
+    return np.random.default_rng(seed + REPUTATION_SEED_OFFSET)
