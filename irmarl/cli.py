@@ -14,10 +14,11 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import sys
 
-from irmarl.games.config import ConfigError
+from irmarl.validation import ConfigError
 
 
 def _train(argv: list[str]) -> int:
@@ -96,7 +97,7 @@ def _reproduce(argv: list[str]) -> int:
     return 0
 
 
-def _export(argv: list[str]) -> int:
+def _export_scene(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="irmarl export-scene",
                                      description="Write an assembled scene to standalone MJCF (for mujoco.viewer).")
     parser.add_argument("out", help="an .xml file, or a folder to write <folder>/irmarl_<game>.xml into")
@@ -116,36 +117,6 @@ def _export(argv: list[str]) -> int:
     path = export_scene(config, make_game(config).item_kinds, out)
     print(f"wrote {path}\nview it with: python -m mujoco.viewer --mjcf={path}")
     return 0
-
-
-def _sweep(argv: list[str]) -> int:
-    from irmarl.experiments import sweep as sweep
-
-    return sweep.main(argv)
-
-
-def _bench(argv: list[str]) -> int:
-    from irmarl.tools import bench as bench
-
-    return bench.main(argv) or 0
-
-
-def _record(argv: list[str]) -> int:
-    from irmarl.viz.record import record_main
-
-    return record_main(argv)
-
-
-def _replay(argv: list[str]) -> int:
-    from irmarl.viz.record import replay_main
-
-    return replay_main(argv)
-
-
-def _export_policy(argv: list[str]) -> int:
-    from irmarl.deploy.export import main as export_main
-
-    return export_main(argv)
 
 
 def _deploy_sim(argv: list[str]) -> int:
@@ -190,9 +161,26 @@ def _deploy_sim(argv: list[str]) -> int:
     return 0 if report["items_match"] and report["cells_match"] else 1
 
 
-COMMANDS = {"train": _train, "eval": _eval, "reproduce": _reproduce, "export-scene": _export, "bench": _bench,
-            "record": _record, "replay": _replay, "sweep": _sweep}
-COMMANDS.update({"export": _export_policy, "deploy-sim": _deploy_sim})
+# A "module:function" string is a command whose parser lives with its code, imported only when run.
+COMMANDS = {"train": _train, "eval": _eval, "reproduce": _reproduce, "export-scene": _export_scene,
+            "bench": "irmarl.tools.bench:main", "record": "irmarl.viz.record:record_main",
+            "replay": "irmarl.viz.record:replay_main", "sweep": "irmarl.experiments.sweep:main",
+            "export": "irmarl.deploy.export:main", "deploy-sim": _deploy_sim}
+
+
+def _run(command: str, argv: list[str]) -> int:
+    target = COMMANDS[command]
+    if isinstance(target, str):
+        module, function = target.split(":")
+        target = getattr(importlib.import_module(module), function)
+    return target(argv) or 0
+
+
+def _unreadable_file_errors() -> tuple[type[Exception], ...]:
+    """A missing file, or a checkpoint that is truncated, corrupted or not one (CheckpointError,
+    looked up only if a command loaded the checkpoint module, so that help never imports torch)."""
+    module = sys.modules.get("irmarl.training.checkpoint")
+    return (FileNotFoundError, IsADirectoryError) + ((module.CheckpointError,) if module is not None else ())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -202,9 +190,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\ncommands: {', '.join(COMMANDS)}")
         return 0 if not argv or argv[0] in ("-h", "--help") else 2
     try:
-        return COMMANDS[argv[0]](argv[1:])
+        return _run(argv[0], argv[1:])
     except ConfigError as err:
         print(f"irmarl: config error: {err}", file=sys.stderr)
+        return 2
+    except _unreadable_file_errors() as err:  # evaluated when an error arrives, after the command's imports
+        print(f"irmarl {argv[0]}: {err}", file=sys.stderr)
         return 2
 
 

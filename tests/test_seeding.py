@@ -44,6 +44,7 @@ def test_evaluation_episodes_are_seeded_by_the_contract():
     assert [t.seed for t in traces] == [seeding.evaluation_episode_seed(2, k) for k in range(3)]
     assert seeding.evaluation_episode_seed(2, 1) == 2 * 100_003 + 1  # the numbers of every README result
     assert seeding.recording_episode_seed(3, 7) == 3 * 1_000_003 + 7
+    assert seeding.parity_episode_seed(3, 2) == 3002
 
 
 def test_the_trainer_draws_initial_reputations_from_the_contract():

@@ -27,11 +27,15 @@ import numpy as np
 import torch
 import torch.nn as nn
 
+from irmarl.games import seeding
 from irmarl.games.config import WorldConfig, make_config
 from irmarl.games.constants import ACTION_NAMES, NUM_ACTIONS
+from irmarl.training.checkpoint import CheckpointError
+from irmarl.validation import check_choice
 
 EXTRA_FILE = "extra/irmarl.json"
 ONNX_OPSET = 17
+FORMATS = ("torchscript", "onnx")
 
 
 class ActorExport(nn.Module):
@@ -118,13 +122,30 @@ class _ExportedPolicy:
         return obs
 
 
+def _open_export(path: str | Path, load):
+    """``load(path)`` of an exported policy file; a missing file or one its runtime cannot read (or
+    that lacks irmarl's metadata) fails with one clear error naming the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"policy: no such file {path}")
+    try:
+        return load(str(path))
+    except Exception as err:  # torch and onnxruntime each raise their own types for unreadable files
+        detail = (str(err).strip().splitlines() or [""])[0]
+        raise CheckpointError(f"policy: {path} is not an exported irmarl policy ({type(err).__name__}: "
+                              f"{detail})") from err
+
+
 class TorchScriptPolicy(_ExportedPolicy):
     def __init__(self, path: str | Path):
-        extra = {EXTRA_FILE: ""}
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            self.module = torch.jit.load(str(path), _extra_files=extra)
-        self.meta = json.loads(extra[EXTRA_FILE])
+        def load(file: str):
+            extra = {EXTRA_FILE: ""}
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                module = torch.jit.load(file, _extra_files=extra)
+            return module, json.loads(extra[EXTRA_FILE])
+
+        self.module, self.meta = _open_export(path, load)
 
     def logits(self, obs: np.ndarray) -> np.ndarray:
         with torch.no_grad():
@@ -137,8 +158,12 @@ class OnnxPolicy(_ExportedPolicy):
 
         options = onnxruntime.SessionOptions()
         options.intra_op_num_threads = 1
-        self.session = onnxruntime.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
-        self.meta = json.loads(self.session.get_modelmeta().custom_metadata_map["irmarl"])
+
+        def load(file: str):
+            session = onnxruntime.InferenceSession(file, options, providers=["CPUExecutionProvider"])
+            return session, json.loads(session.get_modelmeta().custom_metadata_map["irmarl"])
+
+        self.session, self.meta = _open_export(path, load)
 
     def logits(self, obs: np.ndarray) -> np.ndarray:
         return self.session.run(["logits"], {"obs": self._check(obs)})[0]
@@ -152,7 +177,7 @@ def record_observations(policy, episodes: int = 3, seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng(seed)
     recorded = []
     for episode in range(episodes):
-        obs, _ = env.reset(seed=seed * 1000 + episode)
+        obs, _ = env.reset(seed=seeding.parity_episode_seed(seed, episode))
         while env.agents:
             stacked = np.stack([obs[a] for a in env.possible_agents])
             recorded.append(stacked)
@@ -174,11 +199,13 @@ def check_parity(policy, exported, observations: np.ndarray) -> dict:
     return {"decisions": total, "action_agreement": same / total, "max_logit_diff": worst}
 
 
-def export_checkpoint(checkpoint: str | Path, out_dir: str | Path, formats=("torchscript", "onnx"),
+def export_checkpoint(checkpoint: str | Path, out_dir: str | Path, formats=FORMATS,
                       episodes: int = 3, seed: int = 0) -> dict:
     """Export a checkpoint's actors and verify each export on recorded observations."""
     from irmarl.training.evaluate import TrainedPolicy
 
+    for fmt in formats:  # before any work: a typo should not cost an export
+        check_choice("format", fmt, FORMATS)
     policy = TrainedPolicy.load(checkpoint)
     out_dir = Path(out_dir)
     observations = record_observations(policy, episodes, seed)
@@ -190,8 +217,6 @@ def export_checkpoint(checkpoint: str | Path, out_dir: str | Path, formats=("tor
         elif fmt == "onnx":
             path = export_onnx(policy, out_dir / "policy.onnx")
             report["onnx"] = {"path": str(path), **check_parity(policy, OnnxPolicy(path), observations)}
-        else:
-            raise ValueError(f"format: must be torchscript or onnx, got {fmt!r}")
     (out_dir / "export.json").write_text(json.dumps(report, indent=2))
     return report
 

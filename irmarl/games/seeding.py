@@ -22,6 +22,8 @@ EVALUATION_SEED_STRIDE = 100_003
 share no episode while k < stride)."""
 RECORDING_SEED_STRIDE = 1_000_003
 """The evaluation episode a training recording plays at iteration i of seed s uses s * stride + i."""
+PARITY_SEED_STRIDE = 1000
+"""``irmarl export`` checks an exported policy on the observations of episodes s * stride + k."""
 REPUTATION_SEED_OFFSET = 10_000
 """The trainer's initial reputations are drawn from seed + offset, apart from the layout stream."""
 
@@ -54,6 +56,11 @@ def evaluation_episode_seed(seed: int, episode: int) -> int:
 def recording_episode_seed(seed: int, iteration: int) -> int:
     """The reset seed of the evaluation episode a training recording plays at ``iteration``."""
     return seed * RECORDING_SEED_STRIDE + iteration
+
+
+def parity_episode_seed(seed: int, episode: int) -> int:
+    """The reset seed of episode ``episode`` of the observations an export is checked on."""
+    return seed * PARITY_SEED_STRIDE + episode
 
 
 def reputation_rng(seed: int) -> np.random.Generator:
