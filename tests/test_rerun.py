@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 import shutil
+import signal
+import socket
 import subprocess
+import warnings
 
 import numpy as np
 import pytest
@@ -18,7 +22,9 @@ from irmarl.games.config import make_config  # noqa: E402
 from irmarl.games.constants import ACTION_DELTAS  # noqa: E402
 from irmarl.training.evaluate import RandomPolicy, run_episodes  # noqa: E402
 from irmarl.training.ippo import Args  # noqa: E402
+from irmarl.validation import ConfigError  # noqa: E402
 from irmarl.viz.rerun_log import RerunRecorder  # noqa: E402
+from irmarl.viz.viewer import viewer_command  # noqa: E402
 
 CONFIG = make_config("ssg", num_robots=2, num_piles=2, height=4, width=4, max_steps=6)
 ARGS = Args(game="snowdrift", norm="threshold", norm_threshold=1.0, initial_reputation="bad")
@@ -210,3 +216,52 @@ def test_stag_hunt_events_frames_and_norm_rationale(tmp_path):
     assert df.loc[t, "/events/reputation:TextLog:text"][0].startswith("robot_1 reputation 0 -> 1")
     frames = df["/camera/topdown:Image:format"]
     assert frames.notna().all() and frames.iloc[0][0]["width"] == 480
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def _listening_ips(pid: int) -> set[str]:
+    psutil = pytest.importorskip("psutil")
+    root = psutil.Process(pid)  # the `rerun` wrapper; the viewer binary is its child
+    return {c.laddr.ip for p in (root, *root.children(recursive=True))
+            for c in p.net_connections(kind="inet") if c.status == psutil.CONN_LISTEN}
+
+
+def test_the_spawn_sink_starts_a_viewer_on_loopback_only_and_streams_to_it():
+    """rerun's own spawn() binds 0.0.0.0. A native viewer cannot open a window on this headless
+    machine (even --headless finds no render context), so the spawned viewer command gets
+    --serve-grpc: the same binary and bind flags, serving gRPC without a window."""
+    if shutil.which("rerun") is None:
+        pytest.skip("needs the rerun executable")
+    port, viewer = _free_port(), None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # RerunRecorder warns if it could not deliver the recording
+            with RerunRecorder("spawn", port=port, viewer_args=["--serve-grpc"]) as rec:
+                viewer = rec.viewer
+                assert viewer is not None and _listening_ips(viewer.pid) == {"127.0.0.1"}
+                run_episodes(RandomPolicy(2), CONFIG, ARGS, seed=3, recorder=rec)
+            with RerunRecorder("spawn", port=port) as again:  # finds it instead of starting another
+                assert again.viewer is None
+                run_episodes(RandomPolicy(2), CONFIG, ARGS, seed=4, recorder=again)
+        assert viewer.poll() is None  # still serving: the viewer outlives its recorders
+    finally:
+        if viewer is not None:
+            os.killpg(viewer.pid, signal.SIGTERM)  # its own session: the wrapper and the server
+            viewer.wait(10)
+
+
+def test_viewer_command_binds_loopback():
+    cmd = viewer_command("episode.rrd", port=9000)
+    assert cmd[-5:] == ["--bind", "127.0.0.1", "--port", "9000", "episode.rrd"]
+
+
+def test_bad_sinks_are_config_errors():
+    with pytest.raises(ConfigError, match="sink"):
+        RerunRecorder("screen")
+    with pytest.raises(ConfigError, match="path"):
+        RerunRecorder("save")

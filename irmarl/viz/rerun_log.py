@@ -1,8 +1,7 @@
 """Rerun recordings of irmarl episodes and training runs, behind one small interface.
 
-Drivers (``irmarl.record``: the episode loop, ``irmarl record``, the training hook)
-talk to an :class:`EpisodeRecorder`; :class:`RerunRecorder` is the rerun one and
-:class:`NullRecorder` does nothing::
+Drivers (:func:`irmarl.training.evaluate.run_episodes`, ``irmarl record``, the training
+hook) talk to an :class:`EpisodeRecorder`; :class:`RerunRecorder` is the rerun one::
 
     rec = RerunRecorder("save", "episode.rrd")     # or "spawn", "connect", "memory"
     rec.begin_episode(env, reputations, seed=7)    # after env.reset(); logs the reset state
@@ -42,35 +41,30 @@ Timelines
 ``episode``    episode index within the recording
 ``iteration``  training iteration (training recordings; evaluation episodes carry it too)
 
-Episode data is buffered and sent column-wise (``send_columns``) when the episode ends;
-item clears and camera frames are logged as they happen.
+Episode data is buffered and sent column-wise (``send_columns``) when the episode ends
+(:mod:`irmarl.viz.episode_columns`); item clears and camera frames are logged as they happen.
+The scene geometry comes from :mod:`irmarl.viz.shapes`, the layout from
+:mod:`irmarl.viz.blueprint`, a spawned viewer from :mod:`irmarl.viz.viewer`.
 """
 
 from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Protocol, Sequence
 
 import numpy as np
 
 from irmarl.physics.geometry import cell_to_xy
-from irmarl.physics.scene import ROBOT_COLOURS  # robot_i's lidar cap colour, reused for its series
+from irmarl.validation import ConfigError, check_choice
+from irmarl.viz.blueprint import default_blueprint
+from irmarl.viz.episode_columns import EpisodeColumns, send_episode
+from irmarl.viz.shapes import Shapes, body_shapes, robot_rgba
+from irmarl.viz.viewer import DEFAULT_PORT, spawn_viewer
 
 SINKS = ("save", "spawn", "connect", "memory")
-COLLISION_GROUP = 3  # MJCF geoms of group 3 are the robots' collision shapes: not drawn
-DEFAULT_GEOM_RGBA = np.array([0.5, 0.5, 0.5, 1.0])
-FLOOR_RGBA = np.array([0.80, 0.83, 0.86, 1.0])
-TRAIL_RADIUS = 0.006
-TRAIL_Z = 0.004
 COOP_WORDS = {"snowdrift": "pile(s) cleared", "staghunt": "stag hunt(s) joined"}
-
-def robot_rgba(index: int, lighten: float = 0.0) -> np.ndarray:
-    rgb = np.array(ROBOT_COLOURS[index % len(ROBOT_COLOURS)])
-    rgb = rgb + (1.0 - rgb) * lighten
-    return np.append(np.round(rgb * 255), 255).astype(np.uint8)
 
 
 # ---------------------------------------------------------------------------
@@ -94,144 +88,6 @@ class EpisodeRecorder(Protocol):
     def close(self) -> None: ...
 
 
-class NullRecorder:
-    """Records nothing (the default of every driver)."""
-
-    def begin_episode(self, env, reputations, *, seed=None, frame=None) -> None:
-        pass
-
-    def log_step(self, env, actions, rewards, infos=None, *, rescaled=None, frame=None) -> None:
-        pass
-
-    def end_episode(self, env, next_reputations=None, reasons=None) -> None:
-        pass
-
-    def log_iteration(self, iteration, metrics) -> None:
-        pass
-
-    def set_iteration(self, iteration) -> None:
-        pass
-
-    def log_text(self, text, level="INFO") -> None:
-        pass
-
-    def close(self) -> None:
-        pass
-
-
-# ---------------------------------------------------------------------------
-# Geometry from the compiled MuJoCo model
-# ---------------------------------------------------------------------------
-@dataclass
-class Shapes:
-    """Visual geoms of one body tree, expressed in its root body's frame."""
-
-    boxes: list = field(default_factory=list)  # (centre, quat xyzw, half sizes, rgba)
-    cylinders: list = field(default_factory=list)  # (centre, quat, radius, length, rgba)
-    ellipsoids: list = field(default_factory=list)  # (centre, quat, half sizes, rgba)
-    capsules: list = field(default_factory=list)  # (end point, quat, radius, length, rgba)
-    meshes: list = field(default_factory=list)  # (vertices (V, 3), faces (F, 3), rgba)
-
-    def count(self) -> int:
-        return sum(len(v) for v in (self.boxes, self.cylinders, self.ellipsoids, self.capsules, self.meshes))
-
-
-def _quat_xyzw(mat: np.ndarray) -> np.ndarray:
-    import mujoco
-
-    q = np.empty(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(mat, dtype=np.float64).ravel())
-    return q[[1, 2, 3, 0]]
-
-
-def _geom_rgba(model, g: int) -> np.ndarray:
-    """The colour MuJoCo draws: an explicit geom rgba, else the material's."""
-    rgba = np.asarray(model.geom_rgba[g], dtype=np.float64)
-    mat = int(model.geom_matid[g])
-    if mat >= 0 and np.allclose(rgba, DEFAULT_GEOM_RGBA):
-        rgba = np.asarray(model.mat_rgba[mat], dtype=np.float64)
-    return np.round(np.clip(rgba, 0.0, 1.0) * 255).astype(np.uint8)
-
-
-def body_shapes(model, data, root_body: int) -> Shapes:
-    """The visual geoms of the body tree rooted at ``root_body`` (0: the world body's own
-    geoms), in that body's frame, from ``data``'s current kinematics (call after mj_forward)."""
-    import mujoco
-
-    T = mujoco.mjtGeom
-    shapes = Shapes()
-    r0 = np.asarray(data.xmat[root_body]).reshape(3, 3)
-    p0 = np.asarray(data.xpos[root_body])
-    select = (model.body_rootid[model.geom_bodyid] == root_body) & (model.geom_group != COLLISION_GROUP)
-    for g in np.flatnonzero(select):
-        rot = r0.T @ np.asarray(data.geom_xmat[g]).reshape(3, 3)
-        pos = r0.T @ (np.asarray(data.geom_xpos[g]) - p0)
-        size = np.asarray(model.geom_size[g], dtype=np.float64)
-        quat, rgba, kind = _quat_xyzw(rot), _geom_rgba(model, g), int(model.geom_type[g])
-        if kind == T.mjGEOM_PLANE:
-            half_z = 0.001
-            half = np.array([size[0] or 5.0, size[1] or 5.0, half_z])
-            rgba = np.round(FLOOR_RGBA * 255).astype(np.uint8)
-            shapes.boxes.append((pos - rot @ [0.0, 0.0, half_z], quat, half, rgba))
-        elif kind == T.mjGEOM_BOX:
-            shapes.boxes.append((pos, quat, size[:3].copy(), rgba))
-        elif kind == T.mjGEOM_CYLINDER:
-            shapes.cylinders.append((pos, quat, size[0], 2.0 * size[1], rgba))
-        elif kind == T.mjGEOM_SPHERE:
-            shapes.ellipsoids.append((pos, quat, np.full(3, size[0]), rgba))
-        elif kind == T.mjGEOM_ELLIPSOID:
-            shapes.ellipsoids.append((pos, quat, size[:3].copy(), rgba))
-        elif kind == T.mjGEOM_CAPSULE:  # rerun capsules run from their origin along +z
-            shapes.capsules.append((pos - rot @ [0.0, 0.0, size[1]], quat, size[0], 2.0 * size[1], rgba))
-        elif kind == T.mjGEOM_MESH:
-            mesh = int(model.geom_dataid[g])
-            va, vn = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
-            fa, fn = model.mesh_faceadr[mesh], model.mesh_facenum[mesh]
-            verts = np.asarray(model.mesh_vert[va:va + vn], dtype=np.float64) @ rot.T + pos
-            shapes.meshes.append((verts, np.asarray(model.mesh_face[fa:fa + fn]), rgba))
-        # height fields and SDFs are not used by irmarl scenes
-    return shapes
-
-
-# ---------------------------------------------------------------------------
-# Blueprint
-# ---------------------------------------------------------------------------
-def default_blueprint(frames: bool = False, training: bool = False, arena_half: tuple[float, float] | None = None):
-    """3D arena + event log on the left; rewards (with return, actions, wheels as tabs),
-    reputations (and training curves, camera) on the right."""
-    import rerun.blueprint as rrb
-
-    eye = None
-    if arena_half is not None:
-        span = max(arena_half)
-        eye = rrb.EyeControls3D(position=[0.0, -2.2 * span, 2.4 * span], look_target=[0.0, 0.0, 0.0],
-                                eye_up=[0.0, 0.0, 1.0])
-    arena = rrb.Spatial3DView(origin="/world", name="arena", eye_controls=eye, line_grid=False) \
-        if eye is not None else rrb.Spatial3DView(origin="/world", name="arena", line_grid=False)
-    left = [arena, rrb.TextLogView(origin="/events", name="events")]
-    series = rrb.Tabs(rrb.TimeSeriesView(origin="/rewards", name="rewards (raw, rescaled)"),
-                      rrb.TimeSeriesView(origin="/return", name="return"),
-                      rrb.TimeSeriesView(origin="/action", name="grid action"),
-                      rrb.TimeSeriesView(origin="/wheels", name="wheel speeds [rad/s]"),
-                      rrb.TimeSeriesView(origin="/tracking_error", name="tracking error [m]"))
-    right = [series, rrb.TimeSeriesView(origin="/reputation", name="reputation")]
-    if training:
-        right.insert(0, rrb.Tabs(
-            rrb.TimeSeriesView(origin="/training", name="training: return",
-                               contents=["/training/return", "/training/scaled_return"]),
-            rrb.TimeSeriesView(origin="/training", name="training: reputation",
-                               contents=["/training/reputation_in_force", "/training/reputation"]),
-            rrb.TimeSeriesView(origin="/training", name="training: cooperation",
-                               contents=["/training/coop_per_episode", "/training/taken_fraction",
-                                         "/training/stag_hunters_per_episode", "/training/hares_per_episode"]),
-            rrb.TimeSeriesView(origin="/training", name="training: all")))
-    if frames:
-        right.append(rrb.Spatial2DView(origin="/camera", name="camera"))
-    layout = rrb.Horizontal(rrb.Vertical(*left, row_shares=[3, 1]), rrb.Vertical(*right), column_shares=[3, 2])
-    return rrb.Blueprint(layout, rrb.TimePanel(timeline="iteration" if training else "step"),
-                         collapse_panels=False)
-
-
 # ---------------------------------------------------------------------------
 # The rerun recorder
 # ---------------------------------------------------------------------------
@@ -239,12 +95,6 @@ def _per_robot(values, agents: Sequence[str]) -> np.ndarray:
     if isinstance(values, Mapping):
         return np.array([values[a] for a in agents], dtype=np.float64)
     return np.asarray(values, dtype=np.float64).reshape(len(agents))
-
-
-def _yaw_quats(yaw: np.ndarray) -> np.ndarray:
-    q = np.zeros((len(yaw), 4))
-    q[:, 2], q[:, 3] = np.sin(yaw / 2.0), np.cos(yaw / 2.0)
-    return q
 
 
 def _join_names(names: Sequence[str]) -> str:
@@ -268,34 +118,12 @@ def _reason_of(reasons, index: int, agent: str) -> str | None:
     return str(value).strip() or None
 
 
-@dataclass
-class _Episode:
-    index: int
-    first_step: int
-    time_offset: float
-    reputations: np.ndarray
-    steps: list = field(default_factory=list)  # global step of each row (row 0 = reset)
-    times: list = field(default_factory=list)
-    xyz: list = field(default_factory=list)  # (N, 3) per row
-    yaw: list = field(default_factory=list)  # (N,) per row
-    raw: list = field(default_factory=list)  # (N,) per action row
-    rescaled: list = field(default_factory=list)
-    actions: list = field(default_factory=list)
-    wheel_cmd: list = field(default_factory=list)  # (N, 2)
-    wheel_meas: list = field(default_factory=list)
-    tracking: list = field(default_factory=list)  # (N,) distance [m] from the target cell centre
-    ticks: list = field(default_factory=list)  # physics: PhysicsWorld.last_trace of every step (20 Hz)
-    texts: list = field(default_factory=list)  # (step, time, text, level)
-    coop: np.ndarray | None = None
-    returns: np.ndarray | None = None
-    terminated: bool = False
-
-
 class RerunRecorder:
     """An :class:`EpisodeRecorder` writing one rerun recording.
 
-    sink: ``save`` (``path``, an .rrd), ``spawn`` (a viewer), ``connect`` (a running viewer or
-    server at ``url``, default rerun's local one) or ``memory`` (kept in ``self.memory``).
+    sink: ``save`` (``path``, an .rrd), ``spawn`` (a viewer on 127.0.0.1:``port``, started with the
+    extra command-line ``viewer_args`` if none listens there; :mod:`irmarl.viz.viewer`), ``connect`` (a running viewer or server at ``url``,
+    default rerun's local one) or ``memory`` (kept in ``self.memory``).
     One recorder = one recording; episodes follow each other on its timelines, from
     ``first_step`` / ``first_time`` (a resumed training run continues past its earlier file).
     """
@@ -303,11 +131,10 @@ class RerunRecorder:
     def __init__(self, sink: str = "save", path: str | Path | None = None, *, application_id: str = "irmarl",
                  recording_id: str | None = None, url: str | None = None, frames: bool = False,
                  training: bool = False, recording_name: str | None = None, first_step: int = 0,
-                 first_time: float = 0.0):
-        if sink not in SINKS:
-            raise ValueError(f"sink: must be one of {SINKS}, got {sink!r}")
+                 first_time: float = 0.0, port: int = DEFAULT_PORT, viewer_args: Sequence[str] = ()):
+        check_choice("sink", sink, SINKS)
         if sink == "save" and path is None:
-            raise ValueError("sink 'save' needs a path")
+            raise ConfigError("path", "sink 'save' needs a path")
         import rerun as rr
 
         self._rr = rr
@@ -316,11 +143,13 @@ class RerunRecorder:
         self.rec = rr.RecordingStream(application_id, recording_id=recording_id)
         self.rec.set_log_time_enabled(False)  # wall-clock stamps would make recordings differ run to run
         self.memory = None
+        self.viewer = None  # the viewer process this recorder started (spawn; it outlives the recorder)
         if sink == "save":
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self.rec.save(str(self.path))
-        elif sink == "spawn":
-            self.rec.spawn()
+        elif sink == "spawn":  # not rec.spawn(): its viewer would listen on every interface
+            url, self.viewer = spawn_viewer(port, ["--expect-data-soon", *viewer_args])
+            self.rec.connect_grpc(url)
         elif sink == "connect":
             self.rec.connect_grpc(url)
         else:
@@ -333,7 +162,7 @@ class RerunRecorder:
         self._time = float(first_time)
         self._episode_count = 0
         self._iteration: int | None = None
-        self._ep: _Episode | None = None
+        self._ep: EpisodeColumns | None = None
         self._closed = False
 
     # --- helpers --------------------------------------------------------------------
@@ -430,7 +259,7 @@ class RerunRecorder:
         self.game_name = env.game.name
         self._scene_logged = True
 
-    def _robot_pose(self, env, ep: _Episode) -> tuple[np.ndarray, np.ndarray]:
+    def _robot_pose(self, env, ep: EpisodeColumns) -> tuple[np.ndarray, np.ndarray]:
         """(N, 3) positions and (N,) yaws: the physics poses, or grid cell centres facing the
         last move (east before any)."""
         cfg = env.config
@@ -452,17 +281,17 @@ class RerunRecorder:
             return float(env.world.data.time)
         return float(env.state.steps[0]) * env.config.control_period
 
-    def _add_row(self, env, ep: _Episode) -> None:
+    def _add_row(self, env, ep: EpisodeColumns) -> None:
         xyz, yaw = self._robot_pose(env, ep)
         ep.steps.append(self._step)
         ep.times.append(ep.time_offset + self._sim_time(env))
         ep.xyz.append(xyz)
         ep.yaw.append(yaw)
 
-    def _text(self, ep: _Episode, kind: str, text: str, level: str = "INFO") -> None:
+    def _text(self, ep: EpisodeColumns, kind: str, text: str, level: str = "INFO") -> None:
         ep.texts.append((kind, ep.steps[-1], ep.times[-1], text, level))
 
-    def _log_frame(self, ep: _Episode, frame) -> None:
+    def _log_frame(self, ep: EpisodeColumns, frame) -> None:
         if frame is not None:
             self._set_time(ep.steps[-1], ep.times[-1], ep.index)
             self.rec.log("/camera/topdown", self._rr.Image(np.asarray(frame)))
@@ -486,7 +315,7 @@ class RerunRecorder:
         rr, rec = self._rr, self.rec
         n = len(self.agents)
         self._step += 1
-        ep = _Episode(self._episode_count, self._step, self._time,
+        ep = EpisodeColumns(self._episode_count, self._step, self._time,
                       np.asarray(reputations, dtype=np.float64).reshape(n).copy())
         self._episode_count += 1
         ep.coop = np.zeros(n)
@@ -532,7 +361,7 @@ class RerunRecorder:
         ep.terminated = not bool(env.state.item_alive[0].any())
         self._log_frame(ep, frame)
 
-    def _log_takes(self, env, ep: _Episode) -> None:
+    def _log_takes(self, env, ep: EpisodeColumns) -> None:
         state = env.state
         alive = state.item_alive[0]
         taken = np.flatnonzero(self._alive & ~alive)
@@ -570,70 +399,9 @@ class RerunRecorder:
             reason = _reason_of(reasons, i, agent)
             if reason:
                 self._text(ep, "norm", f"{agent} norm rationale: {reason}", "DEBUG")
-        self._flush_episode(ep)
+        send_episode(self._rr, self.rec, ep, self.agents, self._iteration)
         self._time = ep.times[-1] + env.config.control_period
         self._ep = None
-
-    def _flush_episode(self, ep: _Episode) -> None:
-        rr, rec = self._rr, self.rec
-        k = len(ep.steps)
-        steps, times = np.asarray(ep.steps, np.int64), np.asarray(ep.times, np.float64)
-
-        def index(rows: slice):
-            cols = [rr.TimeColumn("step", sequence=steps[rows]), rr.TimeColumn("sim_time", duration=times[rows]),
-                    rr.TimeColumn("episode", sequence=np.full(len(steps[rows]), ep.index))]
-            if self._iteration is not None:
-                cols.append(rr.TimeColumn("iteration", sequence=np.full(len(steps[rows]), self._iteration)))
-            return cols
-
-        every, acted = index(slice(None)), index(slice(1, None))
-        xyz, yaw = np.stack(ep.xyz), np.stack(ep.yaw)  # (k, N, 3), (k, N)
-        for i, agent in enumerate(self.agents):
-            rec.send_columns(f"/world/robots/{agent}", indexes=every,
-                             columns=rr.Transform3D.columns(translation=xyz[:, i], quaternion=_yaw_quats(yaw[:, i])))
-            path = xyz[:, i].copy()
-            path[:, 2] = TRAIL_Z
-            rec.send_columns(f"/world/trails/{agent}", indexes=every, columns=rr.LineStrips3D.columns(
-                strips=[path[:r + 1] for r in range(k)], colors=np.tile(robot_rgba(i), (k, 1)),
-                radii=np.full(k, TRAIL_RADIUS)))
-            rec.send_columns(f"/reputation/{agent}", indexes=every,
-                             columns=rr.Scalars.columns(scalars=np.full(k, ep.reputations[i])))
-            if k > 1:
-                raw = np.stack(ep.raw)[:, i]
-                rec.send_columns(f"/return/{agent}", indexes=every,
-                                 columns=rr.Scalars.columns(scalars=np.concatenate([[0.0], np.cumsum(raw)])))
-                for name, values in (("/rewards/raw", ep.raw), ("/rewards/rescaled", ep.rescaled),
-                                     ("/action", ep.actions)):
-                    rec.send_columns(f"{name}/{agent}", indexes=acted,
-                                     columns=rr.Scalars.columns(scalars=np.stack(values)[:, i]))
-                if ep.ticks:  # every controller tick, on the sim_time timeline
-                    tick_time = ep.time_offset + np.concatenate([t["time"] for t in ep.ticks])
-                    tick_index = [rr.TimeColumn("sim_time", duration=tick_time),
-                                  rr.TimeColumn("episode", sequence=np.full(len(tick_time), ep.index))]
-                    cmd = np.concatenate([t["wheel_cmd"][:, i] for t in ep.ticks])
-                    meas = np.concatenate([t["wheel_speed"][:, i] for t in ep.ticks])
-                    for side, col in (("left", 0), ("right", 1)):
-                        rec.send_columns(f"/wheels/{agent}/cmd_{side}", indexes=tick_index,
-                                         columns=rr.Scalars.columns(scalars=cmd[:, col]))
-                        rec.send_columns(f"/wheels/{agent}/measured_{side}", indexes=tick_index,
-                                         columns=rr.Scalars.columns(scalars=meas[:, col]))
-                elif ep.wheel_cmd:
-                    cmd, meas = np.stack(ep.wheel_cmd)[:, i], np.stack(ep.wheel_meas)[:, i]
-                    for side, col in (("left", 0), ("right", 1)):
-                        rec.send_columns(f"/wheels/{agent}/cmd_{side}", indexes=acted,
-                                         columns=rr.Scalars.columns(scalars=cmd[:, col]))
-                        rec.send_columns(f"/wheels/{agent}/measured_{side}", indexes=acted,
-                                         columns=rr.Scalars.columns(scalars=meas[:, col]))
-                if len(ep.tracking) == k - 1:
-                    rec.send_columns(f"/tracking_error/{agent}", indexes=acted,
-                                     columns=rr.Scalars.columns(scalars=np.stack(ep.tracking)[:, i]))
-        for kind in sorted({t[0] for t in ep.texts}):
-            _, t_steps, t_times, texts, levels = zip(*(t for t in ep.texts if t[0] == kind))
-            idx = [rr.TimeColumn("step", sequence=t_steps), rr.TimeColumn("sim_time", duration=t_times),
-                   rr.TimeColumn("episode", sequence=np.full(len(texts), ep.index))]
-            if self._iteration is not None:
-                idx.append(rr.TimeColumn("iteration", sequence=np.full(len(texts), self._iteration)))
-            rec.send_columns(f"/events/{kind}", indexes=idx, columns=rr.TextLog.columns(text=texts, level=levels))
 
     # --- training ---------------------------------------------------------------------
     def log_iteration(self, iteration: int, metrics: Mapping[str, Any]) -> None:
@@ -664,7 +432,7 @@ class RerunRecorder:
         if self._closed:
             return
         if self._ep is not None:
-            self._flush_episode(self._ep)
+            send_episode(self._rr, self.rec, self._ep, self.agents, self._iteration)
             self._ep = None
         self._send_blueprint()
         self._closed = True
