@@ -28,7 +28,9 @@ def test_kinematics_round_trip() -> None:
     rng = np.random.default_rng(0)
     v = rng.uniform(-C.MAX_LINEAR_SPEED, C.MAX_LINEAR_SPEED, 1000)
     w = rng.uniform(-C.MAX_ANGULAR_SPEED, C.MAX_ANGULAR_SPEED, 1000)
-    v2, w2 = controller.body_velocity(*controller.wheel_speeds(v, w))
+    left, right = controller.wheel_speeds(v, w)
+    v2 = 0.5 * C.WHEEL_RADIUS * (left + right)  # the diff-drive forward kinematics
+    w2 = C.WHEEL_RADIUS * (right - left) / C.WHEEL_SEPARATION
     np.testing.assert_allclose(v2, v, atol=1e-12)
     np.testing.assert_allclose(w2, w, atol=1e-12)
 
@@ -94,9 +96,10 @@ def test_every_direction_from_every_heading(heading: float) -> None:
         target = np.array([cell])
         target_xy = cell_to_xy(target, CONFIG.height, CONFIG.width)[0]
         peak_yaw_rate = 0.0
+        yaw_rate_dof = world.model.joint("robot_0/root/").dofadr[0] + 5  # free joint angular z: yaw rate
         for _ in range(CONFIG.control_ticks):
             world.drive(target)
-            peak_yaw_rate = max(peak_yaw_rate, abs(world.yaw_rates()[0]))
+            peak_yaw_rate = max(peak_yaw_rate, abs(world.data.qvel[yaw_rate_dof]))
         error = np.linalg.norm(world.poses()[0, :2] - target_xy)
         assert error < 0.1 * C.CELL_SIZE, (name, heading, error)
         assert peak_yaw_rate < 1.1 * C.MAX_ANGULAR_SPEED, (name, heading, peak_yaw_rate)

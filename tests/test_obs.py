@@ -21,8 +21,9 @@ def test_global_layout():
     assert o[:2].tolist() == [-1.0, -1.0]
     assert o[2:4].tolist() == [1.0, 0.5]  # robot 1 is 4 rows south, 2 cols east
     assert o[4:7].tolist() == [0.5, 1.0, 1.0]  # pile offset and alive flag
-    assert o[7] == 0.5 and o[ob.reputation_slice()].tolist() == [0.5]
-    assert obs[0, 1][ob.reputation_slice()].tolist() == [1.0]
+    reputations = slice(ob.size - (cfg.num_robots - 1), ob.size)  # the last N - 1 slots (obs.py)
+    assert o[7] == 0.5 and o[reputations].tolist() == [0.5]
+    assert obs[0, 1][reputations].tolist() == [1.0]
 
 
 def test_local_window_sees_walls_robots_items():

@@ -72,12 +72,11 @@ def test_hide_item_and_reset_restores(world: PhysicsWorld) -> None:
     visible_rgba = world.model.geom_rgba[geoms].copy()
     assert (visible_rgba[:, 3] > 0).all()
     world.hide_item(1)
-    assert (world.model.geom_rgba[geoms, 3] == 0).all() and not world.item_visible(1)
+    assert (world.model.geom_rgba[geoms, 3] == 0).all()
     assert (world.model.geom_rgba[world._item_geoms[0], 3] > 0).all()
     assert not world.model.geom_contype[geoms].any() and not world.model.geom_conaffinity[geoms].any()
     world.reset(np.array([[0, 0], [0, 4]]), ITEMS)
     np.testing.assert_array_equal(world.model.geom_rgba[geoms], visible_rgba)
-    assert world.item_visible(1)
 
 
 def test_items_sit_on_their_cells(world: PhysicsWorld) -> None:
@@ -86,12 +85,16 @@ def test_items_sit_on_their_cells(world: PhysicsWorld) -> None:
     np.testing.assert_allclose(world.data.xpos[frames, :2], cell_to_xy(ITEMS, CONFIG.height, CONFIG.width))
 
 
-@pytest.mark.parametrize("field", ["qvel", "qpos"])
-def test_nan_raises_physics_error_naming_the_robot(world: PhysicsWorld, field: str) -> None:
+@pytest.mark.parametrize("field,joint,offset", [
+    ("qvel", "wheel_left", 0), ("qpos", "wheel_left", 0),
+    ("qvel", "root/", 5), ("qpos", "root/", 6),  # the free joint's last entries: yaw rate, quaternion z
+])
+def test_nan_raises_physics_error_naming_the_robot(world: PhysicsWorld, field: str, joint: str,
+                                                    offset: int) -> None:
     world.reset(np.array([[0, 0], [0, 4]]), ITEMS)
     world.drive(np.array([[0, 1], [0, 4]]))
-    adr = world.model.joint("robot_1/wheel_left")
-    getattr(world.data, field)[adr.dofadr[0] if field == "qvel" else adr.qposadr[0]] = np.nan
+    adr = world.model.joint(f"robot_1/{joint}")
+    getattr(world.data, field)[(adr.dofadr[0] if field == "qvel" else adr.qposadr[0]) + offset] = np.nan
     with pytest.raises(PhysicsError, match=r"control step 2 .*robot_1"):
         world.drive(np.array([[0, 1], [0, 4]]))
 
@@ -119,13 +122,6 @@ def test_reset_headings_and_readouts(world: PhysicsWorld) -> None:
     assert world.control_steps == 1
 
 
-def test_set_robot_cells_for_render_is_kinematic(world: PhysicsWorld) -> None:
-    world.reset(np.array([[0, 0], [4, 4]]), ITEMS)
-    world.set_robot_cells_for_render(np.array([[2, 2], [3, 1]]), headings=np.array([np.pi / 2, 0.0]))
-    np.testing.assert_allclose(world.poses()[:, :2], cell_to_xy(np.array([[2, 2], [3, 1]]), 5, 5))
-    np.testing.assert_array_equal(world.cells(), [[2, 2], [3, 1]])
-
-
 def test_staghunt_world_runs_a_step() -> None:
     config = StagHuntConfig()
     world = PhysicsWorld(config, ["hare"] * 4 + ["stag"] * 2)
@@ -134,11 +130,3 @@ def test_staghunt_world_runs_a_step() -> None:
     world.reset(robots, items)
     np.testing.assert_array_equal(world.drive(robots + [[1, 0], [0, -1], [-1, 0], [0, -1]]),
                                   [[1, 0], [0, 3], [3, 0], [4, 3]])
-
-
-def test_benchmark_helper_reports_overhead() -> None:
-    from irmarl.tools.bench_util import time_drive_vs_bare
-
-    result = time_drive_vs_bare(CONFIG, ["pile", "pile"], n_steps=1, repeats=1)
-    assert result["substeps_per_step"] == CONFIG.control_ticks * CONFIG.control_substeps
-    assert result["ratio"] > 0.5 and result["mj_step_us"] > 0

@@ -72,10 +72,6 @@ class UdpTransport(Transport):
         self.sent = 0
         self.received = 0
 
-    @property
-    def local_address(self) -> Address:
-        return self.sock.getsockname()
-
     def _to_all(self, payload: bytes) -> None:
         for address in dict.fromkeys(self.addresses):  # each distinct address once
             self.sock.sendto(payload, address)

@@ -55,11 +55,6 @@ class ObservationBuilder:
         self._others = others_index(n)
         self._scale = np.array([max(config.height - 1, 1), max(config.width - 1, 1)], dtype=np.float32)
 
-    def reputation_slice(self) -> slice:
-        """Where the others' reputations sit (global observations)."""
-        n = self.config.num_robots
-        return slice(self.size - (n - 1), self.size)
-
     def __call__(self, robot_cells: np.ndarray, item_cells: np.ndarray, item_alive: np.ndarray,
                  steps: np.ndarray, reputations: np.ndarray | None = None) -> np.ndarray:
         if not self.config.observe_reputations:

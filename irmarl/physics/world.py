@@ -3,8 +3,7 @@
 The model is built and compiled once; every index the hot loop needs is
 resolved at construction into numpy arrays, so a control tick is a handful of
 vectorized numpy operations plus one ``mj_step(nstep=control_substeps)``.
-Robots move only through their wheel actuators: qpos is written at reset (and
-by the visualisation-only :meth:`PhysicsWorld.set_robot_cells_for_render`),
+Robots move only through their wheel actuators: qpos is written at reset,
 never during an episode.
 
 Domain randomization (:mod:`irmarl.physics.randomize`) is off unless a
@@ -24,6 +23,12 @@ from irmarl.physics.geometry import cell_to_xy, xy_to_cell
 from irmarl.physics import controller
 from irmarl.physics.randomize import EpisodeParams, ModelRandomizer, RandomizationConfig
 from irmarl.physics.scene import build_scene, item_namespace, robot_namespace
+
+
+# qpos and qvel widths of a joint: a free joint is a position and a quaternion (7) moving with
+# 6 dofs, a ball joint a quaternion (4) with 3; slide and hinge joints take one of each.
+_QPOS_WIDTH = {int(mujoco.mjtJoint.mjJNT_FREE): 7, int(mujoco.mjtJoint.mjJNT_BALL): 4}
+_DOF_WIDTH = {int(mujoco.mjtJoint.mjJNT_FREE): 6, int(mujoco.mjtJoint.mjJNT_BALL): 3}
 
 
 class PhysicsError(RuntimeError):
@@ -89,21 +94,20 @@ class PhysicsWorld:
         self._robot_of_qpos = np.full(m.nq, -1, dtype=np.int64)
         self._robot_of_dof = np.full(m.nv, -1, dtype=np.int64)
         self._robot_of_actuator = np.full(m.nu, -1, dtype=np.int64)
-        self._free_dof = np.empty(n, dtype=np.int64)
         wheel_dof = np.empty((n, 2), dtype=np.int64)
         self._actuator_ids = np.empty((n, 2), dtype=np.int64)
         for i in range(n):
             ns = robot_namespace(i)
             free = m.joint(f"{ns}/root/")
-            qpos_adr[i], self._free_dof[i] = free.qposadr[0], free.dofadr[0]
+            qpos_adr[i] = free.qposadr[0]
             for side, name in enumerate(("wheel_left", "wheel_right")):
                 wheel_dof[i, side] = m.joint(f"{ns}/{name}").dofadr[0]
                 self._actuator_ids[i, side] = m.actuator(f"{ns}/{name}").id
             frame = m.body(f"{ns}/").id
             in_robot = np.flatnonzero(m.body_rootid == frame)
             for joint in np.flatnonzero(np.isin(m.jnt_bodyid, in_robot)):
-                width_q = {0: 7, 1: 4}.get(int(m.jnt_type[joint]), 1)
-                width_v = {0: 6, 1: 3}.get(int(m.jnt_type[joint]), 1)
+                width_q = _QPOS_WIDTH.get(int(m.jnt_type[joint]), 1)
+                width_v = _DOF_WIDTH.get(int(m.jnt_type[joint]), 1)
                 self._robot_of_qpos[m.jnt_qposadr[joint]:m.jnt_qposadr[joint] + width_q] = i
                 self._robot_of_dof[m.jnt_dofadr[joint]:m.jnt_dofadr[joint] + width_v] = i
             self._robot_of_actuator[self._actuator_ids[i]] = i
@@ -113,14 +117,12 @@ class PhysicsWorld:
         self._pose_qpos_idx = qpos_adr[:, None] + np.arange(7)
         self._wheel_dof = wheel_dof
         self._left_ids, self._right_ids = self._actuator_ids[:, 0].copy(), self._actuator_ids[:, 1].copy()
-        self._ang_speed_dof = self._free_dof + 5  # world-frame yaw rate of the free joint
 
         self._item_body = np.array([m.body(f"{item_namespace(j)}/").id for j in range(len(self.item_kinds))],
                                    dtype=np.int64)
         item_root = m.body_rootid[m.geom_bodyid]
         self._item_geoms = [np.flatnonzero(item_root == body) for body in self._item_body]
         self._item_rgba = [m.geom_rgba[geoms].copy() for geoms in self._item_geoms]
-        self._visible = np.ones(len(self.item_kinds), dtype=bool)
 
     # --- episode ----------------------------------------------------------------------
     def reset(self, robot_cells: np.ndarray, item_cells: np.ndarray, headings: np.ndarray | None = None,
@@ -145,7 +147,6 @@ class PhysicsWorld:
             m.body_pos[self._item_body, 2] = 0.0
         for j in range(len(self.item_kinds)):
             m.geom_rgba[self._item_geoms[j]] = self._item_rgba[j]
-        self._visible[:] = True
         self.last_wheel_commands[:] = 0.0
         self.control_steps = 0
         mujoco.mj_forward(m, d)
@@ -291,10 +292,6 @@ class PhysicsWorld:
     def hide_item(self, index: int) -> None:
         """Take a cleared pile / caught prey out of sight (alpha 0; items never collide)."""
         self.model.geom_rgba[self._item_geoms[index], 3] = 0.0
-        self._visible[index] = False
-
-    def item_visible(self, index: int) -> bool:
-        return bool(self._visible[index])
 
     # --- state readout ------------------------------------------------------------------
     def poses(self) -> np.ndarray:
@@ -310,13 +307,3 @@ class PhysicsWorld:
         """Measured wheel joint velocities (left, right) [rad/s], shape (N, 2)."""
         return self.data.qvel[self._wheel_dof]
 
-    def yaw_rates(self) -> np.ndarray:
-        """Measured world-frame yaw rate [rad/s] of each robot, shape (N,)."""
-        return self.data.qvel[self._ang_speed_dof]
-
-    def set_robot_cells_for_render(self, cells: np.ndarray, headings: np.ndarray | None = None) -> None:
-        """Visualisation only (the grid backend draws its state with this): put the robots on
-        ``cells`` kinematically, at rest. The physics backend never moves robots this way."""
-        self._place_robots(np.asarray(cells, dtype=np.int64).reshape(self.num_robots, 2), headings)
-        self.data.qvel[:] = 0.0
-        mujoco.mj_forward(self.model, self.data)

@@ -12,10 +12,9 @@ so every table also gives ratios against a baseline measured in the same run:
   hits all of them alike; each number is the median over rounds.
 * physics: one grid step of ``make_env(..., backend="physics")`` against bare
   ``mujoco.mj_step`` calls that replay the very control inputs the env produced
-  from the very same states (the logic of
-  :func:`irmarl.tools.bench_util.time_drive_vs_bare`, extended to the whole
-  env step). ``env / bare`` is the wrapper's overhead; the replay is checked to
-  reproduce the env's trajectory bit for bit, so both do the same solver work.
+  from the very same states. ``env / bare`` is the wrapper's overhead (``drive / bare``
+  the world's alone); the replay is checked to reproduce the env's trajectory bit for
+  bit, so both do the same solver work.
 """
 
 from __future__ import annotations
