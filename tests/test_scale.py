@@ -1,12 +1,15 @@
 """Large teams: both games run with 64 robots and a fixed-size local observation."""
 
+import tomllib
+
 import numpy as np
 import pytest
 
 import irmarl
 from irmarl.games.config import StagHuntConfig
 from irmarl.envs.grid import BatchedGridEnv
-from irmarl.experiments.scale import scaled_fields
+from irmarl.experiments.scale import scaled_fields, scaled_run_config
+from irmarl.resources import train_config
 
 
 @pytest.mark.parametrize("game", ["ssg", "ssh"])
@@ -39,3 +42,14 @@ def test_batched_grid_with_many_robots_keeps_cells_distinct():
         env.step(rng.integers(0, 5, (4, 64)))
         flat = env.state.robot_cells[..., 0] * 20 + env.state.robot_cells[..., 1]
         assert all(len(set(row)) == 64 for row in flat)
+
+
+def test_the_scaling_bench_plays_the_shipped_config():
+    """Payoffs and training settings come from train/ssg_irppo.toml, not from copies in scale.py."""
+    shipped = tomllib.loads(train_config("ssg_irppo").read_text())
+    args, cfg = scaled_run_config(16, ["--quiet", "true"])
+    for key in ("benefit", "cost", "observe_reputations", "max_steps"):
+        assert getattr(cfg, key) == shipped["env"][key], key
+    for key in ("learning_rate", "ent_coef", "num_envs", "num_steps", "transform", "norm"):
+        assert getattr(args, key) == shipped[key], key
+    assert (cfg.num_robots, cfg.num_piles, cfg.observation) == (16, 20, "local")

@@ -2,15 +2,19 @@
 
 import math
 
+import numpy as np
 import pytest
 
 import irmarl
 from irmarl.envs.batched_physics import BatchedPhysicsEnv
 from irmarl.envs.grid import BatchedGridEnv
 from irmarl.games.config import SnowdriftConfig
+from irmarl.deploy.transport import UdpTransport
 from irmarl.games.rules import check_actions
+from irmarl.ir import rescale_rewards
 from irmarl.ir.llm.config import LLMConfig
 from irmarl.physics.randomize import RandomizationConfig
+from irmarl.tools.agreement import agreement
 from irmarl.validation import ConfigError, check_bool, check_choice, check_int, check_number
 
 
@@ -64,6 +68,10 @@ def test_bools_and_choices():
     (lambda: irmarl.make_env("ssg", backend="unity"), "backend"),
     (lambda: irmarl.make_env("ssg", render_mode="human"), "render_mode"),
     (lambda: irmarl.make_env("ssg", randomization=RandomizationConfig()), "randomization"),
+    (lambda: rescale_rewards(np.zeros((1, 2)), np.ones((1, 2)), 0.0, "willis"), "selfishness"),
+    (lambda: rescale_rewards(np.zeros((1, 2)), np.ones((1, 2)), 1.0, "fair"), "transform"),
+    (lambda: agreement("ssg", episodes=0), "episodes"),
+    (lambda: UdpTransport([("127.0.0.1", 9)], num_robots=2), "robots"),
 ])
 def test_every_config_and_setting_raises_a_config_error_naming_the_field(build, field):
     err = refused(build)

@@ -17,6 +17,7 @@ from abc import ABC, abstractmethod
 from typing import Sequence
 
 from irmarl.deploy.messages import MAX_DATAGRAM, Control, MessageError, PoseReport, TwistCommand, decode
+from irmarl.validation import ConfigError
 
 Address = tuple[str, int]
 
@@ -60,7 +61,7 @@ class UdpTransport(Transport):
             robots = [robots] * num_robots
         robots = [(str(h), int(p)) for h, p in robots]
         if len(robots) != num_robots:
-            raise ValueError(f"robots: expected {num_robots} addresses, got {len(robots)}")
+            raise ConfigError("robots", f"expected {num_robots} addresses, got {len(robots)}")
         self.addresses = robots
         self.num_robots = num_robots
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

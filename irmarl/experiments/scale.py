@@ -16,11 +16,12 @@ import json
 import math
 import time
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
-from irmarl.games.config import SnowdriftConfig
 from irmarl.envs.grid import BatchedGridEnv
+from irmarl.games.constants import NUM_ACTIONS
 
 
 def scaled_fields(n: int) -> dict[str, object]:
@@ -34,36 +35,48 @@ def _overrides(n: int) -> list[str]:
     return [tok for k, v in scaled_fields(n).items() for tok in (f"--env.{k}", str(v))]
 
 
+def scaled_run_config(n: int, overrides: Sequence[str] = ()):
+    """(Args, SnowdriftConfig) of the shipped IR-PPO config (train/ssg_irppo.toml: payoffs, learning
+    rate, batch) with its world scaled to ``n`` robots; ``overrides`` as on the command line."""
+    from irmarl.resources import train_config
+    from irmarl.training.run_config import load_run_config
+
+    return load_run_config(train_config("ssg_irppo"), [*_overrides(n), *overrides])
+
+
 def bench(ns: tuple[int, ...] = (4, 8, 16, 32, 64), physics_up_to: int = 16) -> list[dict]:
-    """Grid agent-steps/s (B = 64), trainer env steps/s and physics ms per grid step for each N."""
-    from irmarl.training.ippo import Args, Trainer
+    """Grid agent-steps/s (B = the config's num_envs), trainer env steps/s and physics ms per grid
+    step for each N, on train/ssg_irppo.toml scaled to N robots."""
+    from irmarl.training.ippo import Trainer
     from irmarl.envs.batched_physics import BatchedPhysicsEnv
 
     rows = []
     for n in ns:
-        cfg = SnowdriftConfig(benefit=1.0, cost=1.5, observe_reputations=True, **scaled_fields(n))
-        env = BatchedGridEnv(cfg, 64)
+        args, cfg = scaled_run_config(n, ["--quiet", "true"])
+        args.total_steps = 3 * args.num_envs * args.num_steps  # a warm-up and a timed iteration
+        batch = args.num_envs
+        env = BatchedGridEnv(cfg, batch)
         rng = np.random.default_rng(0)
-        actions = rng.integers(0, 5, (60, 64, n))
+        actions = rng.integers(0, NUM_ACTIONS, (60, batch, n))
         env.step(actions[0])
         start = time.perf_counter()
         for a in actions:
             env.step(a)
-        grid_rate = len(actions) * 64 * n / (time.perf_counter() - start)
-        trainer = Trainer(Args(total_steps=64 * 50 * 3, quiet=True, learning_rate=1e-3), cfg)
+        grid_rate = len(actions) * batch * n / (time.perf_counter() - start)
+        trainer = Trainer(args, cfg)
         trainer.iterate()
         start = time.perf_counter()
         trainer.iterate()
         train_rate = trainer.batch_size / (time.perf_counter() - start)
         row = {"N": n, "grid": f"{cfg.height}x{cfg.width}", "piles": cfg.num_piles, "obs_dim": env.obs_dim,
-               "grid_agent_steps_per_s": grid_rate, "train_env_steps_per_s": train_rate,
+               "B": batch, "grid_agent_steps_per_s": grid_rate, "train_env_steps_per_s": train_rate,
                "train_agent_steps_per_s": train_rate * n}
         if n <= physics_up_to:
             phys = BatchedPhysicsEnv(cfg, 2, workers=2)
-            phys.step(rng.integers(0, 5, (2, n)))
+            phys.step(rng.integers(0, NUM_ACTIONS, (2, n)))
             start = time.perf_counter()
             for _ in range(5):
-                phys.step(rng.integers(0, 5, (2, n)))
+                phys.step(rng.integers(0, NUM_ACTIONS, (2, n)))
             row["physics_ms_per_grid_step"] = (time.perf_counter() - start) / 10 * 1e3
             phys.close()
         rows.append(row)
@@ -71,7 +84,8 @@ def bench(ns: tuple[int, ...] = (4, 8, 16, 32, 64), physics_up_to: int = 16) -> 
 
 
 def print_bench(rows: list[dict]) -> None:
-    print("| N | grid | piles | obs dim | grid agent-steps/s (B=64) | trainer env-steps/s | "
+    batch = rows[0]["B"] if rows else "-"
+    print(f"| N | grid | piles | obs dim | grid agent-steps/s (B={batch}) | trainer env-steps/s | "
           "trainer agent-steps/s | physics ms / grid step (2 worlds, 2 processes) |")
     print("|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:

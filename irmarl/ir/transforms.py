@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from irmarl.validation import ConfigError
+
 TRANSFORMS = ("selfish", "willis", "reputation")
 
 
@@ -34,11 +36,11 @@ def rescale_rewards(rewards: np.ndarray, reputations: np.ndarray, selfishness: f
     if transform == "selfish":
         return rewards.astype(np.float64, copy=True)
     if selfishness <= 0:
-        raise ValueError(f"selfishness: must be > 0, got {selfishness}")
+        raise ConfigError("selfishness", f"must be > 0, got {selfishness}")
     if transform == "willis":
         reputations = np.ones_like(rewards)
     elif transform != "reputation":
-        raise ValueError(f"transform: must be one of {TRANSFORMS}, got {transform!r}")
+        raise ConfigError("transform", f"must be one of {TRANSFORMS}, got {transform!r}")
     weighted = reputations * rewards
     numerator = selfishness * rewards + weighted.sum(-1, keepdims=True) - weighted
     denominator = selfishness + reputations.sum(-1, keepdims=True) - reputations

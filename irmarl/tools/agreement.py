@@ -23,9 +23,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import irmarl
+from irmarl.games.config import ALIASES
 from irmarl.games.constants import ACTION_NAMES, NUM_ACTIONS
 from irmarl.envs.parallel_env import IRMarlEnv
 from irmarl.physics.geometry import cell_to_xy
+from irmarl.validation import check_int
 
 
 @dataclass
@@ -143,8 +145,7 @@ def agreement(game: str, episodes: int, seed: int = 0, max_steps: int | None = N
     ``seconds`` and ``first_mismatch`` (a :class:`Mismatch` or None). ``config`` fields go
     to the game's config, as do ``max_steps`` when given.
     """
-    if episodes < 1:
-        raise ValueError(f"episodes: must be >= 1, got {episodes}")
+    check_int("episodes", episodes, 1)
     if max_steps is not None:
         config["max_steps"] = max_steps
     grid_env = irmarl.make_env(game, **config)
@@ -194,7 +195,7 @@ def report(result: dict) -> str:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description="Agreement of the grid and physics backends.")
-    parser.add_argument("--game", default="ssg", choices=["ssg", "ssh", "snowdrift", "staghunt"])
+    parser.add_argument("--game", default="ssg", choices=sorted(ALIASES))
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--max-steps", type=int, default=None, help="episode step limit (default: the game's)")

@@ -309,12 +309,13 @@ def bench_physics_workers(num_envs: int = 4, n_steps: int = 5, repeats: int = 3)
     """Grid steps/s of BatchedPhysicsEnv with 1 and 2 worker processes, interleaved rounds (median)."""
     from irmarl.envs.batched_physics import BatchedPhysicsEnv
 
-    envs = {w: BatchedPhysicsEnv(SnowdriftConfig(), num_envs, seed=0, workers=w) for w in (1, 2)}
+    config = SnowdriftConfig()
+    envs = {w: BatchedPhysicsEnv(config, num_envs, seed=0, workers=w) for w in (1, 2)}
     rng = np.random.default_rng(0)
     times: dict[int, list[float]] = {1: [], 2: []}
     for _ in range(repeats):
         for workers, env in envs.items():
-            actions = rng.integers(0, 5, (n_steps, num_envs, 4))
+            actions = rng.integers(0, NUM_ACTIONS, (n_steps, num_envs, config.num_robots))
             start = time.perf_counter()
             for a in actions:
                 env.step(a)
