@@ -5,8 +5,8 @@ Pieces, each usable on its own:
 - :mod:`irmarl.deploy.messages`: ``geometry_msgs``-shaped dataclasses (:class:`Twist`,
   :class:`Vector3`, :class:`Pose2D`) and the JSON wire format (seq numbers, stamps).
 - :mod:`irmarl.deploy.runtime`: :class:`GridRuntime` (poses -> cells -> observations ->
-  policy -> :func:`irmarl.games.rules.move_robots` targets -> :func:`irmarl.physics.controller.pursuit`
-  -> Twist per robot, every control tick) and :class:`DeploymentLoop` (runtime + transport,
+  policy -> targets, the envs' step pipeline :mod:`irmarl.games.step` ->
+  :func:`irmarl.physics.controller.pursuit` -> Twist per robot, every control tick) and :class:`DeploymentLoop` (runtime + transport,
   lockstep or fixed rate).
 - :mod:`irmarl.deploy.transport`: the transport-neutral :class:`Transport` and
   :class:`UdpTransport` (JSON over UDP, no ROS needed).
