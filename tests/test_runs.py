@@ -14,7 +14,8 @@ from irmarl.games.config import ConfigError
 from irmarl.training.evaluate import RandomPolicy, TrainedPolicy, evaluate
 from irmarl.training.run_config import load_run_config
 from irmarl.resources import train_config
-from irmarl.training.runs import load_checkpoint, read_metrics, train
+from irmarl.training.checkpoint import load as load_checkpoint
+from irmarl.training.runs import read_metrics, train
 
 SMALL = ["--num_envs", "8", "--num_steps", "25", "--num_minibatches", "2", "--update_epochs", "2",
          "--env.max_steps", "25", "--quiet", "true"]

@@ -57,12 +57,6 @@ class ObservationBuilder:
         self._others = others_index(n)
         self._scale = np.array([max(config.height - 1, 1), max(config.width - 1, 1)], dtype=np.float32)
 
-    def reputation_slice(self) -> slice:
-        """Where the others' reputations sit (global observations)."""
-        n = self.config.num_robots
-        end = self.size - (n if self.prey_limit else 0)
-        return slice(end - (n - 1), end)
-
     def __call__(self, robot_cells: np.ndarray, item_cells: np.ndarray, item_alive: np.ndarray,
                  steps: np.ndarray, reputations: np.ndarray | None = None,
                  catches: np.ndarray | None = None) -> np.ndarray:

@@ -34,6 +34,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from irmarl.validation import ConfigError
+
 TRANSFORMS = ("selfish", "willis", "reputation", "reputation_linear")
 
 
@@ -43,11 +45,11 @@ def rescale_rewards(rewards: np.ndarray, reputations: np.ndarray, selfishness: f
     if transform == "selfish":
         return rewards.astype(np.float64, copy=True)
     if selfishness <= 0:
-        raise ValueError(f"selfishness: must be > 0, got {selfishness}")
+        raise ConfigError("selfishness", f"must be > 0, got {selfishness}")
     if transform == "willis":
         reputations = np.ones_like(rewards)
     elif transform not in TRANSFORMS:
-        raise ValueError(f"transform: must be one of {TRANSFORMS}, got {transform!r}")
+        raise ConfigError("transform", f"must be one of {TRANSFORMS}, got {transform!r}")
     weighted = reputations * rewards
     from_good_others = weighted.sum(-1, keepdims=True) - weighted  # sum_{j!=i} r_j R_j
     good_others = reputations.sum(-1, keepdims=True) - reputations  # G_i

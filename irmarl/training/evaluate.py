@@ -22,6 +22,7 @@ import numpy as np
 import torch
 
 import irmarl
+from irmarl.games import seeding
 from irmarl.games.config import WorldConfig, game_name, make_config
 from irmarl.games.constants import NUM_ACTIONS
 from irmarl.games.scripted import scripted_actions
@@ -125,7 +126,7 @@ def run_episodes(policy, env_config: WorldConfig, args, *, backend: str = "grid"
     traces = []
     try:
         for episode in range(episodes):
-            ep_seed = seed * 100_003 + episode
+            ep_seed = seeding.evaluation_episode_seed(seed, episode)
             obs, _ = env.reset(seed=ep_seed)
             env.set_reputations(reps)
             if recorder is not None:

@@ -28,14 +28,13 @@ import torch
 import torch.nn as nn
 
 from irmarl.envs.grid import BatchedGridEnv
-from irmarl.games.config import ConfigError, WorldConfig
+from irmarl.games import seeding
+from irmarl.games.config import WorldConfig
 from irmarl.games.constants import NUM_ACTIONS
 from irmarl.games.scripted import SCRIPTED, scripted_actions
 from irmarl.ir.norms import INITIAL, NORMS, Interactions, Norm, ThresholdNorm, initial_reputations
 from irmarl.ir.transforms import TRANSFORMS, rescale_rewards
-
-REPUTATION_SEED_OFFSET = 10_000  # the reputation RNG's seed is args.seed + this (kept from format 1)
-
+from irmarl.validation import ConfigError, check_choice, check_int, check_number
 
 def keep_freed_memory() -> bool:
     """Tell glibc's malloc to keep freed memory instead of returning it to the OS.
@@ -133,18 +132,13 @@ class Args:
 
     def validate(self, num_robots: int | None = None) -> None:
         """Raise :class:`ConfigError` naming the first bad field (``num_robots`` checks scripted_robots)."""
-        choices = {"transform": TRANSFORMS, "norm": NORMS, "norm_period": ("episode", "batch"),
-                   "initial_reputation": INITIAL, "rerun": ("off", "save", "spawn", "connect"),
-                   "scripted_policy": SCRIPTED}
-        for key, allowed in choices.items():
-            if getattr(self, key) not in allowed:
-                raise ConfigError(key, f"unknown value {getattr(self, key)!r}; one of {list(allowed)}")
-        positive_ints = ("total_steps", "num_envs", "num_steps", "num_minibatches", "update_epochs",
-                         "hidden_size", "checkpoint_every", "torch_threads", "rerun_eval_every")
-        for key in positive_ints:
-            value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ConfigError(key, f"must be an integer >= 1, got {value!r}")
+        for key, allowed in (("transform", TRANSFORMS), ("norm", NORMS), ("norm_period", ("episode", "batch")),
+                             ("initial_reputation", INITIAL), ("rerun", ("off", "save", "spawn", "connect")),
+                             ("scripted_policy", SCRIPTED)):
+            check_choice(key, getattr(self, key), allowed)
+        for key in ("total_steps", "num_envs", "num_steps", "num_minibatches", "update_epochs", "hidden_size",
+                    "checkpoint_every", "torch_threads", "rerun_eval_every"):
+            check_int(key, getattr(self, key), 1)
         if self.num_envs * self.num_steps % self.num_minibatches:
             raise ConfigError("num_minibatches", f"must divide num_envs * num_steps = "
                               f"{self.num_envs * self.num_steps}")
@@ -152,12 +146,8 @@ class Args:
                                ("clip_coef", 0, 10), ("ent_coef", 0, 10), ("vf_coef", 0, 100),
                                ("max_grad_norm", 0, 1e6), ("selfishness", 0, 1e6),
                                ("norm_threshold", 0, 1e6)):
-            value = getattr(self, key)
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or not low < value <= high:
-                raise ConfigError(key, f"must be in ({low}, {high}], got {value!r}")
-        rate = self.placebo_rate
-        if not isinstance(rate, (int, float)) or isinstance(rate, bool) or not 0 <= rate <= 1:
-            raise ConfigError("placebo_rate", f"must be in [0, 1], got {rate!r}")
+            check_number(key, getattr(self, key), low, high, low_open=True)
+        check_number("placebo_rate", self.placebo_rate, 0, 1)
         robots = self.scripted_robots
         if not isinstance(robots, list) or not all(isinstance(i, int) and not isinstance(i, bool) for i in robots):
             raise ConfigError("scripted_robots", f"must be a list of robot indices, got {robots!r}")
@@ -403,8 +393,8 @@ class Trainer:
         self.learners = np.ones(n, dtype=bool)
         self.learners[args.scripted_robots] = False
         self.scripted = np.flatnonzero(~self.learners)
-        self.script_rng = np.random.default_rng([args.seed, REPUTATION_SEED_OFFSET + 1])
-        self.rep_rng = np.random.default_rng(args.seed + REPUTATION_SEED_OFFSET)
+        self.script_rng = seeding.scripted_rng(args.seed)
+        self.rep_rng = seeding.reputation_rng(args.seed)
         self.reputations = initial_reputations(args.initial_reputation, (b, n), self.rep_rng)
         self.agents = RobotAgents(n, self.env.obs_dim, args.hidden_size, args.share_parameters)
         self.optimizer = torch.optim.Adam(self.agents.parameters(), lr=args.learning_rate, eps=1e-5, fused=True)

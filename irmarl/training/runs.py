@@ -138,7 +138,7 @@ def train(args: Args, env_config: WorldConfig, *, llm: LLMConfig | None = None, 
     trainer = Trainer(args, env_config, build_norm(args, env_config, llm, out) if own_norm else norm)
     if resume:
         if ckpt.exists():
-            state = load_checkpoint(ckpt)
+            state = checkpoint.load(ckpt)
             saved = {k: v for k, v in state["args"].items() if k not in ("quiet", "total_steps")}
             now = {k: v for k, v in dataclasses.asdict(args).items() if k not in ("quiet", "total_steps")}
             if saved != now or state["env_config"] != dataclasses.asdict(env_config):
@@ -187,11 +187,6 @@ def train_job(config: str | Path, argv: list[str], callbacks: Sequence[TrainingC
 
     cfg = load_run_config(config, argv)
     return train(cfg.args, cfg.env, llm=cfg.llm, resume=run_dir(cfg.args).exists(), callbacks=callbacks)
-
-
-def load_checkpoint(path: str | Path) -> dict:
-    """Load a trainer checkpoint, refusing anything that is not a complete one."""
-    return checkpoint.load(path)
 
 
 def plot_curves(out: Path, env_config: WorldConfig) -> Path:

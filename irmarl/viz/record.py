@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -24,9 +23,11 @@ from pathlib import Path
 import numpy as np
 
 import irmarl
+from irmarl.games import seeding
 from irmarl.games.config import ConfigError, game_name, make_config
 from irmarl.ir import Norm
 from irmarl.training.evaluate import TrainedPolicy, default_norm, run_episodes
+from irmarl.viz.viewer import viewer_command
 
 
 # ---------------------------------------------------------------------------
@@ -85,7 +86,7 @@ class TrainingRecorder:
                     self.recorder.log_text(f"robot_{i} norm rationale (training): {reason}", "DEBUG")
         if it % self.args.rerun_eval_every == 0 or it == trainer.num_iterations:
             run_episodes(_live_policy(trainer), self.env_config, self.args, episodes=1,
-                         seed=self.args.seed * 1_000_003 + it, recorder=self.recorder,
+                         seed=seeding.recording_episode_seed(self.args.seed, it), recorder=self.recorder,
                          reputations=trainer.reputations[0], env=self.env, norm=self.norm)
 
     def on_end(self, trainer) -> None:
@@ -187,12 +188,6 @@ def record_main(argv: list[str]) -> int:
     print(f"wrote {a.out}: {len(traces)} episode(s), {steps} steps, mean return per robot {mean:.2f}\n"
           f"open it with: irmarl replay {a.out}")
     return 0
-
-
-def viewer_command(path: str) -> list[str]:
-    """The rerun viewer on ``path``; its local gRPC server listens on loopback only."""
-    exe = shutil.which("rerun")
-    return [*([exe] if exe else [sys.executable, "-m", "rerun"]), "--bind", "127.0.0.1", path]
 
 
 def replay_main(argv: list[str]) -> int:
