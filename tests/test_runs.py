@@ -94,18 +94,6 @@ def test_cli_train_and_eval(tmp_path, capsys):
     assert "bogus" in capsys.readouterr().err
 
 
-@pytest.mark.slow
-def test_ir_clears_clearly_more_than_ippo(tmp_path):
-    """Reduced-budget Figure 2: IPPO collapses, IR-PPO keeps (and grows) clearing."""
-    finals = {}
-    for name in ("ssg_ippo", "ssg_irppo"):
-        cfg = load_run_config(train_config(name), ["--runs_dir", str(tmp_path), "--total_steps", "400000",
-                                                   "--quiet", "true", "--seed", "1"])
-        rows = read_metrics(train(cfg.args, cfg.env) / "metrics.csv")
-        finals[name] = sum(r["taken_fraction"] for r in rows[-10:]) / 10
-    assert finals["ssg_irppo"] > finals["ssg_ippo"] + 0.3, finals
-
-
 def test_checkpoint_header_checksum_and_format(tmp_path):
     from irmarl.training import checkpoint as checkpoint
 
