@@ -9,6 +9,8 @@
     irmarl eval CHECKPOINT --backend physics --randomize [--rand friction=0.4 ...]   # nominal vs randomized
     irmarl export CHECKPOINT --out exported/            # TorchScript + ONNX, checked against torch
     irmarl deploy-sim CHECKPOINT|policy.onnx|--scripted [--process] [--randomize]   # UDP deployment loop
+    irmarl deploy-sim ... --transport dds [--domain_id 7] [--stamped]   # ROS 2 cmd_vel / odom over DDS
+    irmarl record ... --format mcap --out episode_bag   # a ROS 2 bag (MCAP) instead of a rerun recording
 """
 
 from __future__ import annotations
@@ -149,9 +151,10 @@ def _export_policy(argv: list[str]) -> int:
 
 
 def _deploy_sim(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="irmarl deploy-sim", description="Run a policy through the UDP "
-                                     "deployment loop against simulated robots (127.0.0.1) and compare the "
-                                     "episode with the same policy run directly in the physics env.")
+    parser = argparse.ArgumentParser(prog="irmarl deploy-sim", description="Run a policy through the "
+                                     "deployment loop (UDP, or ROS 2 topics over DDS) against simulated robots "
+                                     "on loopback and compare the episode with the same policy run directly "
+                                     "in the physics env.")
     parser.add_argument("policy", nargs="?", help="a checkpoint, or an exported policy.onnx")
     parser.add_argument("--scripted", action="store_true", help="the nearest-item bring-up policy instead")
     parser.add_argument("--game", default="ssg", help="with --scripted")
@@ -161,6 +164,11 @@ def _deploy_sim(argv: list[str]) -> int:
     parser.add_argument("--process", action="store_true", help="the robots in a separate process")
     parser.add_argument("--randomize", action="store_true", help="domain randomization on the robots")
     parser.add_argument("--rand", action="append", default=[], metavar="FIELD=VALUE")
+    parser.add_argument("--transport", choices=("udp", "dds"), default="udp",
+                        help="udp: JSON datagrams; dds: ROS 2 cmd_vel / odom topics (the ros2 extra)")
+    from irmarl.deploy.dds_config import DdsSettings
+
+    DdsSettings.add_arguments(parser)
     a = parser.parse_args(argv)
     from irmarl.games.config import make_config
     from irmarl.deploy.e2e import deploy_sim
@@ -185,7 +193,9 @@ def _deploy_sim(argv: list[str]) -> int:
         policy = TrainedPolicy.load(a.policy)
         config = policy.env_config
     rand = RandomizationConfig.from_overrides(a.rand) if (a.randomize or a.rand) else None
-    report = deploy_sim(policy, config, a.seed, a.greedy or a.scripted, randomization=rand, process=a.process)
+    dds = DdsSettings.from_arguments(a) if a.transport == "dds" else None
+    report = deploy_sim(policy, config, a.seed, a.greedy or a.scripted, randomization=rand, process=a.process,
+                        transport=a.transport, dds=dds)
     print(json.dumps(report, indent=2))
     return 0 if report["items_match"] and report["cells_match"] else 1
 

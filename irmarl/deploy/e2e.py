@@ -2,9 +2,10 @@
 
 :func:`deploy_sim` starts the simulated robots (:class:`SimRobotServer`, a thread,
 or a separate process with ``process=True``) on 127.0.0.1, drives them with a
-:class:`GridRuntime` over :class:`UdpTransport`, runs the same policy with the
-same seed directly in ``IRMarlEnv(config, "physics")`` and compares the two:
-items taken, cells after every grid step, returns and final poses.
+:class:`GridRuntime` over :class:`UdpTransport` (``transport="udp"``) or as ROS 2
+``cmd_vel`` / ``odom`` topics over DDS (``transport="dds"``, :mod:`irmarl.deploy.dds`),
+runs the same policy with the same seed directly in ``IRMarlEnv(config, "physics")``
+and compares the two: items taken, cells after every grid step, returns and final poses.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import time
 import numpy as np
 
 from irmarl.games.config import WorldConfig
+from irmarl.deploy.dds_config import DdsSettings
 from irmarl.deploy.runtime import DeploymentLoop, EpisodeLog, GridRuntime
 from irmarl.deploy.sim_robot import SimRobotServer
 from irmarl.deploy.transport import UdpTransport
@@ -45,11 +47,13 @@ def run_env_episode(policy, config: WorldConfig, seed: int, greedy: bool = True,
     return log, env.world.poses()
 
 
-def _spawn_process(config: WorldConfig, seed: int, randomization, timeout: float):
+def _spawn_process(config: WorldConfig, seed: int, randomization, timeout: float, dds: DdsSettings | None):
     overrides: list[str] = []
     if randomization is not None:
         for key, value in dataclasses.asdict(randomization).items():
             overrides += ["--rand", f"{key}={value!r}"]
+    if dds is not None:
+        overrides += ["--transport", "dds", *dds.as_arguments()]
     cmd = [sys.executable, "-m", "irmarl.deploy.sim_robot", "--game", make_game(config).name,
            "--config", json.dumps(dataclasses.asdict(config)), "--seed", str(seed),
            "--idle_timeout", str(timeout), *overrides]
@@ -58,31 +62,58 @@ def _spawn_process(config: WorldConfig, seed: int, randomization, timeout: float
     return proc, hello
 
 
+def _open_transport(config: WorldConfig, dds: DdsSettings | None, address):
+    if dds is None:
+        return UdpTransport(address, config.num_robots)
+    from irmarl.deploy.dds import DdsTransport  # the ros2 extra
+
+    return DdsTransport(config.num_robots, dds, tick_period=config.physics_timestep * config.control_substeps)
+
+
+def _describe(dds: DdsSettings) -> str:
+    where = f"domain {dds.domain_id}" + (f", namespace /{dds.namespace}" if dds.namespace else "")
+    return f"dds ({'TwistStamped' if dds.stamped else 'Twist'} cmd_vel, {where}, " \
+           f"{'interface ' + dds.interface if dds.interface else 'Cyclone DDS defaults'})"
+
+
 def deploy_sim(policy, config: WorldConfig, seed: int = 0, greedy: bool = True, policy_seed: int = 0,
                randomization=None, process: bool = False, timeout: float = 5.0,
-               compare: bool = True, transport_wrapper=None) -> dict:
-    """Deploy ``policy`` on simulated robots over UDP; with ``compare`` also run it in the env.
+               compare: bool = True, transport_wrapper=None, transport: str = "udp",
+               dds: DdsSettings | None = None) -> dict:
+    """Deploy ``policy`` on simulated robots over UDP or DDS; with ``compare`` also run it in the env.
 
     Returns a JSON-able report: both episodes' summaries, whether items taken and cells match,
     the largest final-pose difference [m] and the wall time / real-time factor of the deployment.
-    ``transport_wrapper(transport) -> Transport`` can interpose on the link (e.g. to drop datagrams)."""
+    ``transport_wrapper(transport) -> Transport`` can interpose on the link (e.g. to drop datagrams).
+    ``dds`` says where the ROS 2 topics live (default: domain 0 on ``lo``, no namespace)."""
+    if transport not in ("udp", "dds"):
+        raise ValueError(f"transport: must be 'udp' or 'dds', got {transport!r}")
+    dds = (dds if dds is not None else DdsSettings()) if transport == "dds" else None
     if process:
-        proc, hello = _spawn_process(config, seed, randomization, timeout)
-        address, items = (hello["host"], hello["port"]), np.array(hello["items"], dtype=np.int64)
+        proc, hello = _spawn_process(config, seed, randomization, timeout, dds)
+        address, items = (hello.get("host"), hello.get("port")), np.array(hello["items"], dtype=np.int64)
         server = None
     else:
-        server = SimRobotServer(config, seed, randomization, idle_timeout=timeout).start()
-        address, items, proc = server.address, server.item_cells, None
+        link = None
+        if dds is not None:
+            from irmarl.deploy.dds import DdsRobotLink
+
+            link = DdsRobotLink(config.num_robots, dds)
+        server = SimRobotServer(config, seed, randomization, idle_timeout=timeout, link=link).start()
+        address = server.address if dds is None else None
+        items, proc = server.item_cells, None
     started = time.monotonic()
     try:
         runtime = GridRuntime(policy, config, items, greedy=greedy, seed=policy_seed)
-        with UdpTransport(address, config.num_robots) as udp:
-            transport = udp if transport_wrapper is None else transport_wrapper(udp)
-            loop = DeploymentLoop(runtime, transport, timeout=timeout)
+        with _open_transport(config, dds, address) as link_end:
+            wrapped = link_end if transport_wrapper is None else transport_wrapper(link_end)
+            loop = DeploymentLoop(runtime, wrapped, timeout=timeout)
             deployed = loop.run()
             final_poses = loop.poses.copy()
-            traffic = {"sent": udp.sent, "received": udp.received, "rejected": udp.rejected,
+            traffic = {"sent": link_end.sent, "received": link_end.received, "rejected": link_end.rejected,
                        "stale": loop.stale, "resent": loop.resent}
+            if dds is not None:
+                traffic["suppressed"] = link_end.suppressed
     finally:
         if server is not None:
             server.join(timeout + 1.0)
@@ -97,7 +128,8 @@ def deploy_sim(policy, config: WorldConfig, seed: int = 0, greedy: bool = True, 
     sim_seconds = deployed.ticks * config.physics_timestep * config.control_substeps
     report = {"deployed": deployed.summary(), "wall_seconds": wall, "sim_seconds": sim_seconds,
               "realtime_factor": sim_seconds / max(wall, 1e-9), "traffic": traffic,
-              "transport": "udp 127.0.0.1", "robot": "process" if process else "thread"}
+              "transport": "udp 127.0.0.1" if dds is None else _describe(dds),
+              "robot": "process" if process else "thread"}
     if compare:
         direct, direct_poses = run_env_episode(policy, config, seed, greedy, policy_seed, randomization)
         same_length = len(direct.cells) == len(deployed.cells)

@@ -1,0 +1,268 @@
+"""ROS 2: the DDS transport (real Cyclone DDS on loopback) and episodes as ROS 2 bags (MCAP).
+
+Serialization is checked byte for byte against rosbags' independent CDR implementation; bags
+written with rosbags are read back with the independent ``mcap`` + ``mcap_ros2`` reader.
+Topics carry a per-process namespace and each test its own domain id, so concurrent test
+runs on the machine cannot cross-talk. Needs the ``ros2`` extra.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("cyclonedds")
+pytest.importorskip("rosbags")
+pytest.importorskip("mcap_ros2")
+
+from rosbags.typesys import Stores, get_typestore  # noqa: E402
+from test_deploy import CONFIG, LossyTransport, tiny_trained_policy  # noqa: E402
+
+from irmarl.deploy import NearestItemPolicy, Pose2D, Twist, TwistCommand  # noqa: E402
+from irmarl.deploy import ros2_msgs as ros  # noqa: E402
+from irmarl.deploy.dds import DdsRobotLink, DdsTransport, turtlebot3_qos  # noqa: E402
+from irmarl.deploy.dds_config import DdsSettings  # noqa: E402
+from irmarl.deploy.e2e import deploy_sim  # noqa: E402
+from irmarl.games.config import ConfigError  # noqa: E402
+
+NS = f"test{os.getpid()}"
+STORES = {"humble": get_typestore(Stores.ROS2_HUMBLE), "jazzy": get_typestore(Stores.ROS2_JAZZY)}
+
+
+def settings(domain_id: int, **kw) -> DdsSettings:
+    return DdsSettings(domain_id=domain_id, namespace=NS, **kw)
+
+
+def until(condition, timeout=5.0):
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError("condition not met in time")
+        time.sleep(0.002)
+
+
+# --- messages: the bytes rmw_cyclonedds puts on the wire -------------------------------
+def _rosbags_odometry(ts, odom: ros.Odometry):
+    T, p, q, tw = ts.types, odom.pose.pose.position, odom.pose.pose.orientation, odom.twist.twist
+    vec = T["geometry_msgs/msg/Vector3"]
+    return T["nav_msgs/msg/Odometry"](
+        T["std_msgs/msg/Header"](T["builtin_interfaces/msg/Time"](odom.header.stamp.sec, odom.header.stamp.nanosec),
+                                 odom.header.frame_id), odom.child_frame_id,
+        T["geometry_msgs/msg/PoseWithCovariance"](
+            T["geometry_msgs/msg/Pose"](T["geometry_msgs/msg/Point"](p.x, p.y, p.z),
+                                        T["geometry_msgs/msg/Quaternion"](q.x, q.y, q.z, q.w)),
+            np.array(odom.pose.covariance)),
+        T["geometry_msgs/msg/TwistWithCovariance"](
+            T["geometry_msgs/msg/Twist"](vec(tw.linear.x, tw.linear.y, tw.linear.z),
+                                         vec(tw.angular.x, tw.angular.y, tw.angular.z)),
+            np.array(odom.twist.covariance)))
+
+
+@pytest.mark.parametrize("distro", ["humble", "jazzy"])
+def test_messages_serialize_byte_for_byte_as_rosbags(distro):
+    ts = STORES[distro]
+    T = ts.types
+    vec = T["geometry_msgs/msg/Vector3"]
+    twist = ros.Twist(ros.Vector3(0.2, 0.0, 0.0), ros.Vector3(0.0, 0.0, 0.5))
+    wire = twist.serialize()
+    assert wire[:4] == bytes.fromhex("00010000")  # CDR little endian (XCDR1)
+    assert wire == bytes(ts.serialize_cdr(T["geometry_msgs/msg/Twist"](vec(0.2, 0, 0), vec(0, 0, 0.5)),
+                                          "geometry_msgs/msg/Twist"))
+    # odd-length strings and non-zero covariances exercise CDR alignment
+    odom = ros.odometry("robot_3/odom", "robot_3/base_footprint", 12_345_678_901, 0.45, -0.15, 2.5, 0.1, -0.3)
+    odom.pose.covariance[0], odom.pose.covariance[35], odom.twist.covariance[7] = 0.01, 0.2, 3.0
+    ours, theirs = odom.serialize(), bytes(ts.serialize_cdr(_rosbags_odometry(ts, odom), "nav_msgs/msg/Odometry"))
+    assert ours == theirs
+    back = ts.deserialize_cdr(ours, "nav_msgs/msg/Odometry")
+    assert back.header.frame_id == "robot_3/odom" and back.header.stamp.sec == 12
+    assert back.header.stamp.nanosec == 345_678_901 and back.pose.covariance[35] == 0.2
+    assert ros.Odometry.deserialize(theirs) == odom
+    stamped = ros.TwistStamped(ros.Header(ros.Time(3, 7), "robot_0/base_footprint"), twist)
+    theirs = T["geometry_msgs/msg/TwistStamped"](
+        T["std_msgs/msg/Header"](T["builtin_interfaces/msg/Time"](3, 7), "robot_0/base_footprint"),
+        T["geometry_msgs/msg/Twist"](vec(0.2, 0, 0), vec(0, 0, 0.5)))
+    assert stamped.serialize() == bytes(ts.serialize_cdr(theirs, "geometry_msgs/msg/TwistStamped"))
+
+
+def test_pose_and_time_conversions():
+    odom = ros.odometry("a", "b", 2 * ros.NS_PER_S + 5, 1.0, -2.0, -2.0)
+    assert (odom.header.stamp.sec, odom.header.stamp.nanosec) == (2, 5)
+    assert ros.time_to_ns(odom.header.stamp) == 2 * ros.NS_PER_S + 5
+    pose = ros.planar_pose(odom)
+    assert (pose.x, pose.y) == (1.0, -2.0) and abs(pose.theta + 2.0) < 1e-12
+    with pytest.raises(ValueError, match="stamp"):
+        ros.time_from_ns(-1)
+
+
+def test_settings_refuse_bad_values():
+    for field, kw in [("domain_id", {"domain_id": 233}), ("domain_id", {"domain_id": True}),
+                      ("namespace", {"namespace": "9lives"}), ("namespace", {"namespace": "a//b"}),
+                      ("interface", {"interface": "lo; rm"}), ("loss_per_mille", {"loss_per_mille": 1000})]:
+        with pytest.raises(ConfigError, match=field):
+            DdsSettings(**kw)
+    s = DdsSettings(namespace="team_a")
+    assert s.topic("robot_1", "cmd_vel") == "rt/team_a/robot_1/cmd_vel"
+    assert DdsSettings().topic("robot_0", "odom") == "rt/robot_0/odom"
+    assert 'NetworkInterface name="lo"' in s.config_xml() and "127.0.0.1" in s.config_xml()
+    assert DdsSettings(interface=None).config_xml() is None
+
+
+# --- the transport on a real DDS stack ----------------------------------------------------
+def test_endpoints_use_turtlebot3_qos():
+    s = settings(111)
+    with DdsTransport(1, s) as transport:
+        link = DdsRobotLink(1, s)
+        expected = turtlebot3_qos()
+        for entity in (transport._writers[0], transport._readers[0], link._readers[0], link._writers[0]):
+            qos = entity.get_qos()
+            for policy in expected:
+                assert policy in qos, f"{policy} missing from {type(entity).__name__}"
+        link.close()
+
+
+def test_transport_and_robot_link_on_loopback():
+    s = settings(112)
+    link = DdsRobotLink(2, s)
+    with DdsTransport(2, s, tick_period=0.05) as transport:
+        until(lambda: sum(transport.subscribers()) == 2)
+        assert [type(m).__name__ for m in link.receive(0.5)] == ["Control"]  # hello: a new odom subscriber
+        poses = np.array([[0.15, -0.45, 0.3], [0.0, 0.3, -3.0]])
+        quats = np.column_stack([np.cos(poses[:, 2] / 2), np.zeros((2, 2)), np.sin(poses[:, 2] / 2)])
+        link.publish(7, 0.35, poses, quats, np.zeros((2, 2)))
+        reports = []
+        until(lambda: reports.extend(transport.poll(0.1)) or len(reports) == 2)
+        assert sorted(r.robot for r in reports) == [0, 1] and {r.seq for r in reports} == {7}  # 0.35 s / 0.05 s
+        got = {r.robot: r.pose for r in reports}
+        assert got[0].x == 0.15 and got[0].y == -0.45 and abs(got[0].theta - 0.3) < 1e-12
+        assert abs(got[1].theta + 3.0) < 1e-12 and reports[0].stamp == 0.35
+
+        first = [TwistCommand(0, 7, 0.0, Twist.planar(0.1, 0.2)), TwistCommand(1, 7, 0.0, Twist.planar(-0.1, 0.0))]
+        transport.send(first)
+        transport.send(first)  # a re-send of the same commands: DDS reliability already has them
+        transport.send([TwistCommand(0, 8, 0.0, Twist.planar(0.0, -0.5))])
+        commands = []
+        until(lambda: commands.extend(link.receive(0.1)) or len(commands) == 3)
+        assert transport.sent == 3 and transport.suppressed == 2
+        robot_0 = [c for c in commands if c.robot == 0]
+        assert [c.seq for c in robot_0] == [0, 1] and robot_0[1].twist.angular.z == -0.5  # numbered on arrival
+        assert link.received.tolist() == [2, 1]
+        assert transport.poll(0.01) == []  # bounded wait, nothing left
+    stop = []
+    until(lambda: stop.extend(link.receive(0.05)) or stop)  # the runtime left: every cmd_vel publisher gone
+    assert [m.kind for m in stop] == ["stop"]
+    link.close()
+
+
+def test_stamped_cmd_vel_and_bad_odometry():
+    s = settings(113, stamped=True)
+    link = DdsRobotLink(1, s)
+    with DdsTransport(1, s) as transport:
+        until(lambda: transport.subscribers() == [1])
+        transport.send([TwistCommand(0, 0, 0.0, Twist.planar(0.05, 0.0))])
+        commands = []
+        until(lambda: commands.extend(m for m in link.receive(0.1) if isinstance(m, TwistCommand)) or commands)
+        assert commands[0].twist.linear.x == 0.05 and commands[0].stamp > 1e9  # header stamped with ROS time
+        link.publish(1, 0.05, np.array([[np.nan, 0.0, 0.0]]), np.array([[1.0, 0, 0, 0]]), np.zeros((1, 2)))
+        until(lambda: transport.poll(0.05) == [] and transport.rejected == 1)
+    link.close()
+
+
+def test_wire_bytes_from_a_robot_process_decode_with_rosbags():
+    """The odometry a simulated robot process publishes, taken raw off the DDS reader, is what
+    rosbags serializes for the same ROS 2 message; its pose is the env's reset pose."""
+    import subprocess
+    import sys
+
+    from cyclonedds._clayer import ddspy_take
+    from cyclonedds.core import InstanceState, SampleState, ViewState
+    from cyclonedds.sub import DataReader
+    from cyclonedds.topic import Topic
+
+    from irmarl.deploy.dds import close_participant, open_participant
+    from irmarl.envs.parallel_env import IRMarlEnv
+
+    s = settings(114)
+    proc = subprocess.Popen([sys.executable, "-m", "irmarl.deploy.sim_robot", "--transport", "dds",
+                             "--config", json.dumps({"num_robots": 2, "num_piles": 3, "height": 5, "width": 5}),
+                             "--seed", "4", "--idle_timeout", "1.5", *s.as_arguments()], stdout=subprocess.PIPE,
+                            text=True)
+    try:
+        hello = json.loads(proc.stdout.readline())
+        participant = open_participant(s)
+        reader = DataReader(participant, Topic(participant, s.topic("robot_1", "odom"), ros.Odometry,
+                                               qos=turtlebot3_qos()), qos=turtlebot3_qos())
+        raw = []
+        until(lambda: raw.extend(d for d, i in ddspy_take(reader._ref, SampleState.Any | ViewState.Any
+                                                          | InstanceState.Any, 10) if i.valid_data) or raw)
+        close_participant(participant)
+    finally:
+        proc.wait(10)
+    ts = STORES["humble"]
+    odom = ts.deserialize_cdr(bytes(raw[0]), "nav_msgs/msg/Odometry")
+    assert bytes(raw[0])[:4] == bytes.fromhex("00010000")
+    assert bytes(ts.serialize_cdr(odom, "nav_msgs/msg/Odometry")) == bytes(raw[0])
+    assert (odom.header.frame_id, odom.child_frame_id) == ("robot_1/odom", "robot_1/base_footprint")
+    assert (odom.header.stamp.sec, odom.header.stamp.nanosec) == (0, 0)
+    env = IRMarlEnv(CONFIG.replace(max_steps=50), backend="physics")  # the process's world, laid out alike
+    env.reset(seed=4)
+    assert hello["robots"] == env.state.robot_cells[0].tolist()
+    x, y, yaw = env.world.poses()[1]
+    q = odom.pose.pose.orientation
+    assert (odom.pose.pose.position.x, odom.pose.pose.position.y) == (x, y)
+    assert ros.planar_pose(ros.Odometry(pose=ros.PoseWithCovariance(ros.Pose(
+        orientation=ros.Quaternion(q.x, q.y, q.z, q.w))))).theta == yaw
+
+
+# --- end to end: deploy-sim over DDS --------------------------------------------------------
+def _assert_matches(report):
+    assert report["items_match"] and report["cells_match"] and report["actions_match"] and report["returns_match"]
+    assert report["final_pose_diff_m"] == 0.0  # the same floats reach the runtime as in the env
+
+
+def test_deploy_sim_over_dds_matches_the_env_thread_twist_stamped():
+    report = deploy_sim(NearestItemPolicy(CONFIG, 3), CONFIG, seed=1, timeout=5.0, transport="dds",
+                        dds=settings(115, stamped=True))
+    assert report["deployed"]["items_taken"] and "TwistStamped" in report["transport"]
+    _assert_matches(report)
+    assert report["traffic"]["received"] >= report["deployed"]["ticks"] * CONFIG.num_robots
+
+
+def test_deploy_sim_over_dds_matches_the_env_trained_process():
+    policy = tiny_trained_policy()
+    report = deploy_sim(policy, CONFIG, seed=2, greedy=False, policy_seed=5, process=True, timeout=10.0,
+                        transport="dds", dds=settings(116))
+    assert report["robot"] == "process" and report["transport"].startswith("dds (Twist cmd_vel")
+    _assert_matches(report)
+
+
+def test_dds_reliability_recovers_lost_packets():
+    """5% of every RTPS packet (both processes) is dropped; DDS retransmits, the outcome is exact."""
+    report = deploy_sim(NearestItemPolicy(CONFIG, 3), CONFIG.replace(max_steps=2), seed=1, process=True,
+                        timeout=10.0, transport="dds", dds=settings(117, loss_per_mille=50))
+    _assert_matches(report)
+    assert report["traffic"]["suppressed"] > 0  # the loop re-sent while DDS was recovering
+
+
+def test_commands_dropped_before_dds_are_resent():
+    lossy = []
+    report = deploy_sim(NearestItemPolicy(CONFIG, 3), CONFIG.replace(max_steps=2), seed=1, process=True,
+                        timeout=10.0, transport="dds", dds=settings(118),
+                        transport_wrapper=lambda t: lossy.append(LossyTransport(t, k=9)) or lossy[0])
+    assert lossy[0].dropped > 10 and report["traffic"]["resent"] > 0
+    _assert_matches(report)
+
+
+def test_deploy_sim_cli_over_dds(capsys):
+    from irmarl.cli import main
+
+    code = main(["deploy-sim", "--scripted", "--config", json.dumps({"num_robots": 2, "num_piles": 3, "height": 5,
+                                                                      "width": 5, "max_steps": 6}),
+                 "--transport", "dds", "--process", "--domain_id", "119", "--namespace", NS])
+    report = json.loads(capsys.readouterr().out)
+    assert code == 0 and report["robot"] == "process" and "domain 119" in report["transport"]
+    assert main(["deploy-sim", "--scripted", "--transport", "dds", "--domain_id", "999"]) == 2
+    assert "domain_id" in capsys.readouterr().err
