@@ -113,10 +113,15 @@ def test_settings_refuse_bad_values():
 
 # --- the transport on a real DDS stack ----------------------------------------------------
 def test_endpoints_use_turtlebot3_qos():
+    """turtlebot3_node: rclcpp::QoS(rclcpp::KeepLast(10)) for cmd_vel and odom, i.e.
+    rmw_qos_profile_default: reliable, volatile, keep last 10; rmw_cyclonedds: XCDR1 only."""
+    from cyclonedds.core import Policy
+
+    expected = [Policy.Reliability.Reliable(max_blocking_time=100_000_000), Policy.Durability.Volatile,
+                Policy.History.KeepLast(10), Policy.DataRepresentation(use_cdrv0_representation=True)]
     s = settings(111)
     with DdsTransport(1, s) as transport:
         link = DdsRobotLink(1, s)
-        expected = turtlebot3_qos()
         for entity in (transport._writers[0], transport._readers[0], link._readers[0], link._writers[0]):
             qos = entity.get_qos()
             for policy in expected:
@@ -266,3 +271,150 @@ def test_deploy_sim_cli_over_dds(capsys):
     assert code == 0 and report["robot"] == "process" and "domain 119" in report["transport"]
     assert main(["deploy-sim", "--scripted", "--transport", "dds", "--domain_id", "999"]) == 2
     assert "domain_id" in capsys.readouterr().err
+
+
+# --- episodes as ROS 2 bags (written with rosbags, read with mcap + mcap_ros2) -------------
+def read_bag(mcap_path) -> dict[str, list]:
+    """{topic: [(log_time_ns, decoded message), ...]} with the independent mcap reader."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    topics: dict[str, list] = {}
+    with open(mcap_path, "rb") as f:
+        for _, channel, message, decoded in make_reader(f, decoder_factories=[DecoderFactory()]) \
+                .iter_decoded_messages(log_time_order=True):
+            topics.setdefault(channel.topic, []).append((message.log_time, decoded))
+    return topics
+
+
+def _ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def _pose(odom) -> np.ndarray:
+    from irmarl.physics import controller
+
+    p, q = odom.pose.pose.position, odom.pose.pose.orientation
+    return np.array([p.x, p.y, controller.yaw_from_quat(np.array([q.w, q.x, q.y, q.z]))])
+
+
+def _record(tmp_path, backend, episodes, seed, config=CONFIG.replace(max_steps=5)):
+    from irmarl.training.evaluate import run_episodes
+    from irmarl.training.ippo import Args
+    from irmarl.viz.bag import BagRecorder
+
+    policy, args = NearestItemPolicy(config, 3), Args(game="snowdrift")
+    with BagRecorder(tmp_path / "episode_bag") as recorder:
+        traces = run_episodes(policy, config, args, backend=backend, episodes=episodes, seed=seed, greedy=True,
+                              recorder=recorder)
+    plain = run_episodes(policy, config, args, backend=backend, episodes=episodes, seed=seed, greedy=True)
+    for a, b in zip(traces, plain):  # recording never changes the trajectory
+        assert np.array_equal(a.cells, b.cells) and np.array_equal(a.taken_at, b.taken_at)
+        assert a.poses is None or np.array_equal(a.poses, b.poses)
+    return traces, read_bag(recorder.mcap_path), recorder
+
+
+def test_physics_bag_has_odometry_at_20_hz_matching_the_env(tmp_path):
+    from irmarl.physics import controller
+    from irmarl.physics.geometry import cell_to_xy
+
+    config = CONFIG.replace(max_steps=5)
+    traces, bag, _ = _record(tmp_path, "physics", episodes=2, seed=1)
+    assert any((t.taken_at >= 0).any() for t in traces), "the scripted policy should clear piles"
+    ticks, n = config.control_ticks, config.num_robots
+    assert [len(m.transforms) for _, m in bag["/tf_static"]] == [n]
+    assert {(t.header.frame_id, t.child_frame_id) for t in bag["/tf_static"][0][1].transforms} == \
+        {("map", "robot_0/odom"), ("map", "robot_1/odom")}
+    deletes = [(time, m.ns, m.id) for time, msg in bag["/irmarl/items"] for m in msg.markers if m.action == 2]
+    assert all(_ns(m.header.stamp) == time for time, msg in bag["/irmarl/items"] for m in msg.markers)
+    first = done = 0  # the episode's reset row in each robot's odometry; grid steps before the episode
+    for e, trace in enumerate(traces):
+        steps = len(trace.actions)
+        rows = slice(first, first + steps * ticks + 1)
+        for i in range(n):
+            odom = bag[f"/robot_{i}/odom"][rows]
+            cmd = bag[f"/robot_{i}/cmd_vel"][first - e: first - e + steps * ticks]
+            assert len(odom) == steps * ticks + 1 and len(cmd) == steps * ticks  # every controller tick
+            assert {m.header.frame_id for _, m in odom} == {f"robot_{i}/odom"}
+            assert all(_ns(m.header.stamp) == time for time, m in odom)
+            assert {m.child_frame_id for _, m in odom} == {f"robot_{i}/base_footprint"}
+            poses = np.array([_pose(m) for _, m in odom])
+            np.testing.assert_array_equal(poses[::ticks], trace.poses[:, i])  # bit for bit at every grid step
+            # each cmd_vel is the pursuit law's answer to the pose of its tick, toward that step's target
+            targets = cell_to_xy(trace.targets[:, i], config.height, config.width)
+            for k, (time, twist) in enumerate(cmd):
+                assert time == odom[k][0]
+                v, w = controller.pursuit(poses[k][None], targets[k // ticks][None])
+                np.testing.assert_allclose([twist.linear.x, twist.angular.z], [v[0], w[0]], atol=1e-12)
+        step_ends = [bag["/robot_0/odom"][first + k * ticks][0] for k in range(steps + 1)]
+        assert [time for time, _ in bag["/robot_0/odom"][rows]][::ticks] == step_ends
+        expected = sorted((step_ends[k], "pile", j) for j, k in enumerate(trace.taken_at) if k >= 0)
+        assert sorted(d for d in deletes if step_ends[0] <= d[0] <= step_ends[-1]) == expected  # clear times
+        reps = bag["/irmarl/reputations"][e]
+        assert reps[0] == step_ends[0] and list(reps[1].data) == trace.reputations.tolist()
+        rewards = bag["/irmarl/rewards/raw"][done: done + steps]
+        assert [time for time, _ in rewards] == step_ends[1:]
+        np.testing.assert_array_equal([list(m.data) for _, m in rewards], trace.rewards)
+        assert rewards[0][1].layout.dim[0].label == "robot" and rewards[0][1].layout.dim[0].size == n
+        first, done = first + steps * ticks + 1, done + steps
+    assert len(bag["/tf"]) == len(bag["/robot_0/odom"])
+    # episodes follow each other one control period apart on the bag's clock
+    last_of_first = bag["/irmarl/rewards/raw"][len(traces[0].actions) - 1][0]
+    assert bag["/irmarl/reputations"][1][0] - last_of_first == round(config.control_period * 1e9)
+
+
+def test_grid_bag_has_one_pose_per_step(tmp_path):
+    from irmarl.physics.geometry import cell_to_xy
+
+    config = CONFIG.replace(max_steps=5)
+    (trace,), bag, recorder = _record(tmp_path, "grid", episodes=1, seed=1)
+    assert "/robot_0/cmd_vel" not in bag and recorder.mcap_path.parent.name == "episode_bag"
+    for i in range(config.num_robots):
+        poses = np.array([_pose(m) for _, m in bag[f"/robot_{i}/odom"]])
+        xy = cell_to_xy(trace.cells[:, i], config.height, config.width)
+        np.testing.assert_allclose(poses[:, :2], xy)
+        yaw = 0.0  # facing east until the first move, then the direction of the last move
+        for k in range(1, len(xy)):
+            if (xy[k] != xy[k - 1]).any():
+                yaw = np.arctan2(*(xy[k] - xy[k - 1])[::-1])
+            assert abs(poses[k, 2] - yaw) < 1e-12
+    times = [time for time, _ in bag["/robot_0/odom"]]
+    assert times == [round(k * config.control_period * 1e9) for k in range(len(trace.actions) + 1)]
+    deletes = sorted((time, m.id) for time, msg in bag["/irmarl/items"] for m in msg.markers if m.action == 2)
+    assert deletes == sorted((times[k], j) for j, k in enumerate(trace.taken_at) if k >= 0)
+    logs = [m.msg for _, m in bag["/rosout"]]
+    assert logs[0].startswith("episode 0 begins (grid backend") and any(" taken at step " in t for t in logs)
+
+
+def test_record_cli_writes_a_ros2_bag(tmp_path, capsys):
+    import yaml
+
+    from irmarl.viz.record import record_main
+
+    out = tmp_path / "random_bag"
+    env = ["--env", "height=5", "--env", "width=5", "--env", "num_robots=2", "--env", "num_piles=3",
+           "--env", "max_steps=4"]
+    assert record_main(["--random", "--format", "mcap", "--out", str(out), "--backend", "physics", *env]) == 0
+    assert "ros2 bag info" in capsys.readouterr().out
+    meta = yaml.safe_load((out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    bag = read_bag(out / "random_bag.mcap")
+    assert meta["storage_identifier"] == "mcap" and counts == {topic: len(bag.get(topic, [])) for topic in counts}
+    assert counts["/robot_1/odom"] == 4 * CONFIG.control_ticks + 1 and counts["/robot_1/cmd_vel"] == 4 * 48
+    with pytest.raises(SystemExit):  # never overwrites a bag
+        record_main(["--random", "--format", "mcap", "--out", str(out), *env])
+
+
+def test_bag_refuses_randomized_physics(tmp_path):
+    import irmarl
+    from irmarl.physics.randomize import RandomizationConfig
+    from irmarl.training.evaluate import RandomPolicy, run_episodes
+    from irmarl.training.ippo import Args
+    from irmarl.viz.bag import BagRecorder
+
+    env = irmarl.make_env("snowdrift", backend="physics", randomization=RandomizationConfig(), num_robots=2,
+                          num_piles=3, height=5, width=5, max_steps=2)
+    with BagRecorder(tmp_path / "bag") as recorder, pytest.raises(ValueError, match="randomization"):
+        run_episodes(RandomPolicy(2), env.config, Args(game="snowdrift"), env=env, recorder=recorder)
+    with pytest.raises(FileExistsError, match="path"):
+        BagRecorder(tmp_path / "bag")

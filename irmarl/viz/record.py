@@ -3,11 +3,13 @@
     irmarl record runs/ssg_irppo/seed1/checkpoint.pt --out episode.rrd --backend physics --episodes 3
     irmarl record --random --game ssg --out random.rrd --env height=5 --env width=5
     irmarl replay episode.rrd                       # opens the rerun viewer on it
+    irmarl record CHECKPOINT --backend physics --format mcap --out episode_bag   # a ROS 2 bag instead
 
 :func:`irmarl.training.evaluate.run_episodes` is the episode loop that ``irmarl eval``
 scores too (so ``irmarl record`` shows the episodes ``irmarl eval`` scores), with
-an optional :class:`irmarl.viz.rerun_log.EpisodeRecorder` that only observes. :class:`TrainingRecorder` is what ``irmarl train --rerun ...``
-hooks into the training loop.
+an optional :class:`irmarl.viz.rerun_log.EpisodeRecorder` that only observes (the rerun one,
+or :class:`irmarl.viz.bag.BagRecorder` for ``--format mcap``). :class:`TrainingRecorder` is what
+``irmarl train --rerun ...`` hooks into the training loop.
 """
 
 from __future__ import annotations
@@ -134,10 +136,14 @@ def _checkpoint_norm(args) -> Norm | None:
 
 def record_main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="irmarl record", description="Record episodes of a checkpoint "
-                                     "(or of a random policy) to a rerun .rrd file, headlessly.")
+                                     "(or of a random policy) to a rerun .rrd file or a ROS 2 bag (MCAP), "
+                                     "headlessly.")
     parser.add_argument("checkpoint", nargs="?", help="a checkpoint.pt (omit with --random)")
     parser.add_argument("--random", action="store_true", help="a uniform random policy instead of a checkpoint")
-    parser.add_argument("--out", default="episode.rrd", help="the .rrd file to write")
+    parser.add_argument("--out", default=None, help="the .rrd file (default episode.rrd) or, with --format "
+                        "mcap, the new bag directory (default episode_bag)")
+    parser.add_argument("--format", choices=("rrd", "mcap"), default="rrd",
+                        help="rrd: a rerun recording; mcap: a ROS 2 bag (rosbag2, MCAP storage; the ros2 extra)")
     parser.add_argument("--backend", choices=("grid", "physics"), default="grid")
     parser.add_argument("--episodes", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
@@ -151,9 +157,11 @@ def record_main(argv: list[str]) -> int:
         parser.error("give a checkpoint or --random (not both)")
     if a.episodes < 1:
         parser.error("--episodes must be >= 1")
+    out = a.out or ("episode_bag" if a.format == "mcap" else "episode.rrd")
+    if a.format == "mcap" and Path(out).exists():
+        parser.error(f"--out: {out} exists already (a bag is written to a new directory)")
     os.environ.setdefault("MUJOCO_GL", "egl")  # headless: frames through EGL, no GLFW/X11 probing
     from irmarl.training.ippo import Args
-    from irmarl.viz.rerun_log import RerunRecorder
 
     if a.random:
         game = game_name(a.game)
@@ -171,13 +179,23 @@ def record_main(argv: list[str]) -> int:
         env_config, args, label = policy.env_config, policy.args, Path(a.checkpoint).parent.name
         norm = _checkpoint_norm(args)
     name = f"{game_name(args.game)} {label} {a.backend} seed{a.seed}"
-    with RerunRecorder("save", a.out, application_id="irmarl", recording_name=name, frames=a.frames) as rec:
+    if a.format == "mcap":
+        from irmarl.viz.bag import BagRecorder
+
+        recorder = BagRecorder(out, frames=a.frames)
+        how = f"ros2 bag info {out}, or open {recorder.mcap_path} in Foxglove"
+    else:
+        from irmarl.viz.rerun_log import RerunRecorder
+
+        recorder = RerunRecorder("save", out, application_id="irmarl", recording_name=name, frames=a.frames)
+        how = f"irmarl replay {out}"
+    with recorder as rec:
         traces = run_episodes(policy, env_config, args, backend=a.backend, episodes=a.episodes, seed=a.seed,
                               greedy=a.greedy, recorder=rec, frames=a.frames, norm=norm)
     steps = sum(len(t.actions) for t in traces)
     mean = float(np.mean([t.rewards.sum(0).mean() for t in traces]))
-    print(f"wrote {a.out}: {len(traces)} episode(s), {steps} steps, mean return per robot {mean:.2f}\n"
-          f"open it with: irmarl replay {a.out}")
+    print(f"wrote {out}: {len(traces)} episode(s), {steps} steps, mean return per robot {mean:.2f}\n"
+          f"open it with: {how}")
     return 0
 
 
