@@ -273,6 +273,31 @@ def test_deploy_sim_cli_over_dds(capsys):
     assert "domain_id" in capsys.readouterr().err
 
 
+def test_fixed_rate_loop_drives_realtime_robots_over_dds():
+    """Real-robot mode: the simulated robots step on the wall clock, the loop sends at 20 Hz."""
+    from irmarl.deploy import DeploymentLoop, GridRuntime
+    from irmarl.deploy.sim_robot import SimRobotServer
+
+    s = settings(120)
+    server = SimRobotServer(CONFIG, seed=1, realtime=True, idle_timeout=2.0, link=DdsRobotLink(2, s)).start()
+    with DdsTransport(2, s) as transport:
+        assert transport.wait_for_robots(5.0)
+        runtime = GridRuntime(NearestItemPolicy(CONFIG, 3), CONFIG, server.item_cells)
+        log = DeploymentLoop(runtime, transport, rate_hz=20.0, timeout=2.0).run(max_ticks=CONFIG.control_ticks + 2)
+    server.join(5.0)
+    assert server.stop_reason == "stop message" and len(log.cells) == 1  # stopped when the runtime left
+    assert server.tick > CONFIG.control_ticks
+    assert not np.array_equal(log.cells[0], server.start_cells)  # somebody moved a cell
+
+
+def test_round_trip_benchmark_on_both_transports():
+    from irmarl.tools.bench_ros2 import round_trips
+
+    for transport in ("udp", "dds"):
+        figures = round_trips(transport, 20, settings(121), warmup=5)
+        assert figures["round_trips"] == 20 and 0 < figures["median_us"] <= figures["p99_us"]
+
+
 # --- episodes as ROS 2 bags (written with rosbags, read with mcap + mcap_ros2) -------------
 def read_bag(mcap_path) -> dict[str, list]:
     """{topic: [(log_time_ns, decoded message), ...]} with the independent mcap reader."""

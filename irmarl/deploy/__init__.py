@@ -9,37 +9,33 @@ Pieces, each usable on its own:
   -> Twist per robot, every control tick) and :class:`DeploymentLoop` (runtime + transport,
   lockstep or fixed rate).
 - :mod:`irmarl.deploy.transport`: the transport-neutral :class:`Transport` and
-  :class:`UdpTransport` (JSON over UDP, no ROS needed).
-- :mod:`irmarl.deploy.sim_robot`: the physics backend serving the robots over UDP.
+  :class:`UdpTransport` (JSON over UDP, no ROS needed, no extra dependency).
+- :mod:`irmarl.deploy.dds` (the ``ros2`` extra): :class:`~irmarl.deploy.dds.DdsTransport`, ROS 2
+  on the wire with Cyclone DDS: per robot ``rt/[ns/]robot_i/cmd_vel`` (``geometry_msgs/Twist``,
+  or ``TwistStamped`` for Jazzy's TurtleBot3 bringup) out and ``rt/[ns/]robot_i/odom``
+  (``nav_msgs/Odometry``) in, named, encoded (XCDR1) and QoS'd (reliable, volatile, keep last
+  10) as rmw_cyclonedds and turtlebot3_node do, so a ROS 2 graph (rclpy, rviz, Nav2, a real
+  TurtleBot3 on the same domain) talks to it without a bridge. :mod:`irmarl.deploy.ros2_msgs`
+  holds the message types, :mod:`irmarl.deploy.dds_config` the domain / namespace settings.
+- :mod:`irmarl.deploy.sim_robot`: the physics backend serving the robots over UDP or DDS.
 - :mod:`irmarl.deploy.e2e`: :func:`deploy_sim`, the same policy in the env and deployed, compared.
 
-Wrapping it in a ROS 2 node (rclpy), one node for the team::
+Frames: poses are (x, y, yaw) in the arena frame of :mod:`irmarl.physics.geometry` (origin at
+the arena centre, +x east, yaw 0 facing east). The simulated robots' odometry frame
+(``robot_i/odom``) *is* that frame, and their odometry is the simulator's ground truth (the
+sensed pose under domain randomization); a real TurtleBot3's ``odom`` starts at its power-on
+pose and drifts, so a real deployment feeds the runtime poses aligned to the arena (a
+``map -> robot_i/odom`` transform from localization or motion capture).
 
-    class RosTransport(Transport):
-        def __init__(self, node, num_robots):
-            self.pubs = [node.create_publisher(geometry_msgs.msg.Twist, f"/robot_{i}/cmd_vel", 10)
-                         for i in range(num_robots)]
-            self.inbox = []
-            for i in range(num_robots):   # nav_msgs/Odometry (or a mocap PoseStamped topic)
-                node.create_subscription(nav_msgs.msg.Odometry, f"/robot_{i}/odom",
-                                         lambda msg, i=i: self.inbox.append(to_report(i, msg)), 10)
-        def send(self, commands):
-            for c in commands:
-                msg = geometry_msgs.msg.Twist()
-                msg.linear.x, msg.angular.z = c.twist.linear.x, c.twist.angular.z
-                self.pubs[c.robot].publish(msg)
-        def poll(self, timeout):
-            reports, self.inbox = self.inbox, []
-            return reports
+Against real robots (their odometry runs on its own clock, so the loop runs at a fixed rate)::
 
-    # to_report(i, odom): PoseReport(i, seq=a per-robot counter, stamp=header.stamp in s,
-    #   Pose2D(p.position.x, p.position.y, yaw_from_quat([q.w, q.x, q.y, q.z]))), with the
-    #   odometry frame aligned to the arena frame of irmarl.physics.geometry (origin at the arena centre).
+    from irmarl.deploy.dds import DdsTransport
+    from irmarl.deploy.dds_config import DdsSettings
 
     runtime = GridRuntime(OnnxPolicy("policy.onnx"), config, item_cells)   # irmarl.deploy.export
-    loop = DeploymentLoop(runtime, RosTransport(node, n), rate_hz=20.0)    # 1 / (timestep * substeps)
-    # run loop.run() in a thread next to rclpy.spin(node), or call runtime.command(poses) from a
-    # 20 Hz node.create_timer callback and publish the twists directly.
+    with DdsTransport(n, DdsSettings(domain_id=30, interface="eth0")) as dds:  # ROS_DOMAIN_ID=30
+        dds.wait_for_robots(10.0)
+        DeploymentLoop(runtime, dds, rate_hz=20.0).run()                   # 1 / (timestep * substeps)
 
 The TurtleBot3 base (``turtlebot3_bringup``) turns each ``cmd_vel`` Twist into wheel speeds
 itself, as :class:`~irmarl.deploy.sim_robot.SimRobotServer` does with the diff-drive kinematics.

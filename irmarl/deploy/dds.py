@@ -179,6 +179,20 @@ class DdsTransport(Transport):
         """Matched ``cmd_vel`` subscriptions per robot (a robot base listening)."""
         return [w.get_publication_matched_status().current_count for w in self._writers]
 
+    def publishers(self) -> list[int]:
+        """Matched ``odom`` publications per robot (a robot base reporting)."""
+        return [r.get_subscription_matched_status().current_count for r in self._readers]
+
+    def wait_for_robots(self, timeout: float) -> bool:
+        """Wait until every robot's ``cmd_vel`` and ``odom`` are matched (DDS discovery), at most
+        ``timeout`` s; a command written before that is lost (volatile durability, as on a robot)."""
+        deadline = time.monotonic() + timeout
+        while not (all(self.subscribers()) and all(self.publishers())):
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.001)
+        return True
+
     def close(self) -> None:
         close_participant(self.participant)
         self.participant = None

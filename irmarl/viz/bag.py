@@ -94,6 +94,7 @@ class BagRecorder:
         self.writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self.writer.open()
         self._connections: dict[str, object] = {}
+        self._plans: dict[str, tuple] = {}
         self.agents: list[str] = []
         self._offset_ns = 0  # bag time of the current episode's t = 0
         self._episode = -1
@@ -116,27 +117,36 @@ class BagRecorder:
     # --- messages -------------------------------------------------------------------
     def msg(self, msgtype: str, **fields):
         """A message of ``msgtype`` with ``fields`` set and every other field zero / empty."""
+        plan = self._plans.get(msgtype) or self._plan(msgtype)
+        cls, defaults = plan
+        for name, default in defaults:
+            if name not in fields:
+                fields[name] = default()
+        if len(fields) != len(defaults):
+            raise TypeError(f"{msgtype}: no fields {sorted(set(fields) - {n for n, _ in defaults})}")
+        return cls(**fields)
+
+    def _plan(self, msgtype: str):
+        """Per field of ``msgtype``, a function making its zero value (cached: messages are many)."""
         from rosbags.typesys.store import Nodetype
 
-        values = {}
+        defaults = []
         for name, (kind, detail) in self.ts.fielddefs[msgtype][1]:
-            if name in fields:
-                values[name] = fields.pop(name)
-            elif kind == Nodetype.BASE:
-                values[name] = "" if detail[0] == "string" else (False if detail[0] == "bool" else 0)
+            if kind == Nodetype.BASE:
+                value = "" if detail[0] == "string" else (False if detail[0] == "bool" else 0)
+                defaults.append((name, lambda value=value: value))
             elif kind == Nodetype.NAME:
-                values[name] = self.msg(detail)
-            else:  # ARRAY (fixed size) or SEQUENCE
+                defaults.append((name, lambda sub=detail: self.msg(sub)))
+            else:  # ARRAY (fixed size) or SEQUENCE (size 0)
                 (sub_kind, sub), size = detail
                 if sub_kind == Nodetype.BASE and sub[0] in _NUMPY_OF:
-                    values[name] = np.zeros(size, _NUMPY_OF[sub[0]])
+                    defaults.append((name, lambda size=size, dtype=_NUMPY_OF[sub[0]]: np.zeros(size, dtype)))
                 elif sub_kind == Nodetype.BASE:
-                    values[name] = [""] * size
+                    defaults.append((name, lambda size=size: [""] * size))
                 else:
-                    values[name] = [self.msg(sub) for _ in range(size)]
-        if fields:
-            raise TypeError(f"{msgtype}: no fields {sorted(fields)}")
-        return self.ts.types[msgtype](**values)
+                    defaults.append((name, lambda size=size, sub=sub: [self.msg(sub) for _ in range(size)]))
+        self._plans[msgtype] = (self.ts.types[msgtype], defaults)
+        return self._plans[msgtype]
 
     def _time(self, stamp_ns: int):
         sec, nanosec = divmod(int(stamp_ns), NS_PER_S)
