@@ -22,7 +22,7 @@ pytest.importorskip("mcap_ros2")
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 from test_deploy import CONFIG, LossyTransport, tiny_trained_policy  # noqa: E402
 
-from irmarl.deploy import NearestItemPolicy, Pose2D, Twist, TwistCommand  # noqa: E402
+from irmarl.deploy import NearestItemPolicy, Twist, TwistCommand  # noqa: E402
 from irmarl.deploy import ros2_msgs as ros  # noqa: E402
 from irmarl.deploy.dds import DdsRobotLink, DdsTransport, turtlebot3_qos  # noqa: E402
 from irmarl.deploy.dds_config import DdsSettings  # noqa: E402
@@ -116,8 +116,9 @@ def test_endpoints_use_turtlebot3_qos():
     """turtlebot3_node: rclcpp::QoS(rclcpp::KeepLast(10)) for cmd_vel and odom, i.e.
     rmw_qos_profile_default: reliable, volatile, keep last 10; rmw_cyclonedds: XCDR1 only."""
     from cyclonedds.core import Policy
+    from cyclonedds.util import duration
 
-    expected = [Policy.Reliability.Reliable(max_blocking_time=100_000_000), Policy.Durability.Volatile,
+    expected = [Policy.Reliability.Reliable(max_blocking_time=duration(infinite=True)), Policy.Durability.Volatile,
                 Policy.History.KeepLast(10), Policy.DataRepresentation(use_cdrv0_representation=True)]
     s = settings(111)
     with DdsTransport(1, s) as transport:
@@ -350,8 +351,8 @@ def test_physics_bag_has_odometry_at_20_hz_matching_the_env(tmp_path):
     assert [len(m.transforms) for _, m in bag["/tf_static"]] == [n]
     assert {(t.header.frame_id, t.child_frame_id) for t in bag["/tf_static"][0][1].transforms} == \
         {("map", "robot_0/odom"), ("map", "robot_1/odom")}
-    deletes = [(time, m.ns, m.id) for time, msg in bag["/irmarl/items"] for m in msg.markers if m.action == 2]
-    assert all(_ns(m.header.stamp) == time for time, msg in bag["/irmarl/items"] for m in msg.markers)
+    deletes = [(stamp, m.ns, m.id) for stamp, msg in bag["/irmarl/items"] for m in msg.markers if m.action == 2]
+    assert all(_ns(m.header.stamp) == stamp for stamp, msg in bag["/irmarl/items"] for m in msg.markers)
     first = done = 0  # the episode's reset row in each robot's odometry; grid steps before the episode
     for e, trace in enumerate(traces):
         steps = len(trace.actions)
@@ -361,24 +362,24 @@ def test_physics_bag_has_odometry_at_20_hz_matching_the_env(tmp_path):
             cmd = bag[f"/robot_{i}/cmd_vel"][first - e: first - e + steps * ticks]
             assert len(odom) == steps * ticks + 1 and len(cmd) == steps * ticks  # every controller tick
             assert {m.header.frame_id for _, m in odom} == {f"robot_{i}/odom"}
-            assert all(_ns(m.header.stamp) == time for time, m in odom)
+            assert all(_ns(m.header.stamp) == stamp for stamp, m in odom)
             assert {m.child_frame_id for _, m in odom} == {f"robot_{i}/base_footprint"}
             poses = np.array([_pose(m) for _, m in odom])
             np.testing.assert_array_equal(poses[::ticks], trace.poses[:, i])  # bit for bit at every grid step
             # each cmd_vel is the pursuit law's answer to the pose of its tick, toward that step's target
             targets = cell_to_xy(trace.targets[:, i], config.height, config.width)
-            for k, (time, twist) in enumerate(cmd):
-                assert time == odom[k][0]
+            for k, (stamp, twist) in enumerate(cmd):
+                assert stamp == odom[k][0]
                 v, w = controller.pursuit(poses[k][None], targets[k // ticks][None])
                 np.testing.assert_allclose([twist.linear.x, twist.angular.z], [v[0], w[0]], atol=1e-12)
         step_ends = [bag["/robot_0/odom"][first + k * ticks][0] for k in range(steps + 1)]
-        assert [time for time, _ in bag["/robot_0/odom"][rows]][::ticks] == step_ends
+        assert [stamp for stamp, _ in bag["/robot_0/odom"][rows]][::ticks] == step_ends
         expected = sorted((step_ends[k], "pile", j) for j, k in enumerate(trace.taken_at) if k >= 0)
         assert sorted(d for d in deletes if step_ends[0] <= d[0] <= step_ends[-1]) == expected  # clear times
         reps = bag["/irmarl/reputations"][e]
         assert reps[0] == step_ends[0] and list(reps[1].data) == trace.reputations.tolist()
         rewards = bag["/irmarl/rewards/raw"][done: done + steps]
-        assert [time for time, _ in rewards] == step_ends[1:]
+        assert [stamp for stamp, _ in rewards] == step_ends[1:]
         np.testing.assert_array_equal([list(m.data) for _, m in rewards], trace.rewards)
         assert rewards[0][1].layout.dim[0].label == "robot" and rewards[0][1].layout.dim[0].size == n
         first, done = first + steps * ticks + 1, done + steps
@@ -403,9 +404,9 @@ def test_grid_bag_has_one_pose_per_step(tmp_path):
             if (xy[k] != xy[k - 1]).any():
                 yaw = np.arctan2(*(xy[k] - xy[k - 1])[::-1])
             assert abs(poses[k, 2] - yaw) < 1e-12
-    times = [time for time, _ in bag["/robot_0/odom"]]
+    times = [stamp for stamp, _ in bag["/robot_0/odom"]]
     assert times == [round(k * config.control_period * 1e9) for k in range(len(trace.actions) + 1)]
-    deletes = sorted((time, m.id) for time, msg in bag["/irmarl/items"] for m in msg.markers if m.action == 2)
+    deletes = sorted((stamp, m.id) for stamp, msg in bag["/irmarl/items"] for m in msg.markers if m.action == 2)
     assert deletes == sorted((times[k], j) for j, k in enumerate(trace.taken_at) if k >= 0)
     logs = [m.msg for _, m in bag["/rosout"]]
     assert logs[0].startswith("episode 0 begins (grid backend") and any(" taken at step " in t for t in logs)

@@ -50,6 +50,7 @@ from cyclonedds.domain import Domain, DomainParticipant
 from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
+from cyclonedds.util import duration
 
 from irmarl.deploy import ros2_msgs as ros
 from irmarl.deploy.dds_config import DdsSettings
@@ -61,8 +62,9 @@ _TAKE_BATCH = 256
 
 
 def turtlebot3_qos() -> Qos:
-    """TurtleBot3's cmd_vel / odom QoS: rclcpp::QoS(KeepLast(10)) = reliable, volatile, depth 10."""
-    return Qos(Policy.Reliability.Reliable(max_blocking_time=100_000_000), Policy.Durability.Volatile,
+    """TurtleBot3's cmd_vel / odom QoS: rclcpp::QoS(KeepLast(10)) = reliable, volatile, depth 10
+    (max blocking time infinite, as rmw_cyclonedds sets it; a keep-last writer never blocks)."""
+    return Qos(Policy.Reliability.Reliable(max_blocking_time=duration(infinite=True)), Policy.Durability.Volatile,
                Policy.History.KeepLast(10), Policy.DataRepresentation(use_cdrv0_representation=True))
 
 

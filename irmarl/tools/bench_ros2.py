@@ -151,8 +151,9 @@ def bag_sizes(episodes: int) -> list[dict]:
         env.close()
         steps = sum(len(t.actions) for t in traces)
         rows.append({"backend": backend, "robots": config.num_robots, "steps": steps,
-                     "kib_per_step": round(size / 1024, 2), "first_episode_s": round(setup, 3), "ms_per_step_off": round(1e3 * off / steps, 2),
-                     "ms_per_step_on": round(1e3 * on / steps, 2), "ratio_on_off": round(on / off, 2)})
+                     "kib_per_step": round(size / 1024, 2), "first_episode_s": round(setup, 3),
+                     "ms_per_step_off": round(1e3 * off / steps, 2), "ms_per_step_on": round(1e3 * on / steps, 2),
+                     "ratio_on_off": round(on / off, 2)})
     return rows
 
 

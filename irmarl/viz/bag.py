@@ -47,6 +47,7 @@ import numpy as np
 from irmarl.physics import controller
 from irmarl.physics.geometry import arena_half_extents, cell_to_xy
 from irmarl.physics.scene import robot_namespace
+from irmarl.viz.rerun_log import _per_robot, _reason_of  # shared with the rerun recorder
 
 MAP_FRAME = "map"
 BAG_VERSION = 8  # rosbag2 metadata version: read by Humble's and Jazzy's ros2 bag (v9 is Jazzy's own)
@@ -57,6 +58,7 @@ ITEM_LOOKS = {  # marker type, scale (x, y, z) [m], height of the centre [m], co
     "hare": ("CUBE", (0.10, 0.07, 0.05), 0.025, (0.85, 0.72, 0.35, 1.0)),
 }
 GRID_RGBA = (0.35, 0.35, 0.35, 1.0)
+LATCHED_TOPICS = {"/tf_static": 1, "/rosout": 1000}  # transient local, with this depth, as ROS 2 publishes them
 _NUMPY_OF = {"bool": np.bool_, "byte": np.uint8, "char": np.uint8, "int8": np.int8, "uint8": np.uint8,
              "int16": np.int16, "uint16": np.uint16, "int32": np.int32, "uint32": np.uint32,
              "int64": np.int64, "uint64": np.uint64, "float32": np.float32, "float64": np.float64}
@@ -174,42 +176,32 @@ class BagRecorder:
         return self.msg(f"std_msgs/msg/{kind}", layout=layout, data=data)
 
     # --- writing --------------------------------------------------------------------
-    def _open_topics(self, env) -> None:
-        from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+    def _connection(self, topic: str, msgtype: str):
+        """The bag's topic, added on its first message (QoS as a ROS 2 publisher would offer it)."""
+        connection = self._connections.get(topic)
+        if connection is None:
+            from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
-        def qos(durability, depth):
+            latched = topic in LATCHED_TOPICS
             never = QosTime(0, 0)
-            return Qos(QosHistory.KEEP_LAST, depth, QosReliability.RELIABLE, durability, never, never,
-                       QosLiveliness.AUTOMATIC, never, False)
+            profile = Qos(QosHistory.KEEP_LAST, LATCHED_TOPICS.get(topic, 10), QosReliability.RELIABLE,
+                          QosDurability.TRANSIENT_LOCAL if latched else QosDurability.VOLATILE, never, never,
+                          QosLiveliness.AUTOMATIC, never, False)
+            connection = self.writer.add_connection(topic, msgtype, typestore=self.ts, offered_qos_profiles=[profile])
+            self._connections[topic] = connection
+        return connection
 
-        latched, default = qos(QosDurability.TRANSIENT_LOCAL, 1), qos(QosDurability.VOLATILE, 10)
-        self.agents = list(env.possible_agents)
-        topics = {"/tf_static": ("tf2_msgs/msg/TFMessage", latched), "/tf": ("tf2_msgs/msg/TFMessage", default),
-                  "/irmarl/items": ("visualization_msgs/msg/MarkerArray", default),
-                  "/irmarl/reputations": ("std_msgs/msg/Float64MultiArray", default),
-                  "/irmarl/rewards/raw": ("std_msgs/msg/Float64MultiArray", default),
-                  "/irmarl/rewards/rescaled": ("std_msgs/msg/Float64MultiArray", default),
-                  "/irmarl/returns": ("std_msgs/msg/Float64MultiArray", default),
-                  "/irmarl/actions": ("std_msgs/msg/Int32MultiArray", default),
-                  "/rosout": ("rcl_interfaces/msg/Log", qos(QosDurability.TRANSIENT_LOCAL, 1000))}
-        for robot in self.agents:
-            topics[f"/{robot}/odom"] = ("nav_msgs/msg/Odometry", default)
-            if env.backend == "physics":
-                topics[f"/{robot}/cmd_vel"] = ("geometry_msgs/msg/Twist", default)
-        if self.frames:
-            topics["/camera/topdown"] = ("sensor_msgs/msg/Image", default)
-        for topic, (msgtype, profile) in topics.items():
-            self._connections[topic] = self.writer.add_connection(topic, msgtype, typestore=self.ts,
-                                                                  offered_qos_profiles=[profile])
-        identity = self.msg("geometry_msgs/msg/Transform", translation=self._vector(), rotation=self._quat((1, 0, 0, 0)))
+    def _write(self, topic: str, stamp_ns: int, message) -> None:
+        connection = self._connection(topic, message.__msgtype__)
+        self.writer.write(connection, int(stamp_ns), self.ts.serialize_cdr(message, connection.msgtype))
+        self._last_ns = max(self._last_ns, int(stamp_ns))
+
+    def _write_static_frames(self) -> None:
+        identity = self.msg("geometry_msgs/msg/Transform", translation=self._vector(),
+                            rotation=self._quat((1, 0, 0, 0)))
         self._write("/tf_static", 0, self.msg("tf2_msgs/msg/TFMessage", transforms=[
             self.msg("geometry_msgs/msg/TransformStamped", header=self._header(0, MAP_FRAME),
                      child_frame_id=odom_frame(robot), transform=identity) for robot in self.agents]))
-
-    def _write(self, topic: str, stamp_ns: int, message) -> None:
-        connection = self._connections[topic]
-        self.writer.write(connection, int(stamp_ns), self.ts.serialize_cdr(message, connection.msgtype))
-        self._last_ns = max(self._last_ns, int(stamp_ns))
 
     def _log(self, stamp_ns: int, text: str, level: int = 20) -> None:
         self._write("/rosout", stamp_ns, self.msg("rcl_interfaces/msg/Log", stamp=self._time(stamp_ns), level=level,
@@ -299,8 +291,9 @@ class BagRecorder:
         if physics and env.world.params is not None:
             raise ValueError("BagRecorder: physics episodes with domain randomization are not supported "
                              "(the 20 Hz odometry is replayed with the nominal actuation)")
-        if not self._connections:
-            self._open_topics(env)
+        if not self.agents:
+            self.agents = list(env.possible_agents)
+            self._write_static_frames()
         self._env = env
         self._episode += 1
         self._alive = env.state.item_alive[0].copy()
@@ -319,7 +312,9 @@ class BagRecorder:
         self._write("/irmarl/reputations", t0, self._array(reputations))
         reps = ", ".join(f"{a} {float(r):g}" for a, r in zip(self.agents, np.asarray(reputations).reshape(-1)))
         self._log(t0, f"episode {self._episode} begins ({env.backend} backend"
-                  + (f", seed {seed}" if seed is not None else "") + f"); reputations: {reps}")
+                  + (f", seed {seed}" if seed is not None else "")
+                  + (f", iteration {self._iteration}" if self._iteration is not None else "")
+                  + f"); reputations: {reps}")
         self._image(t0, frame)
 
     def log_step(self, env, actions, rewards, infos=None, *, rescaled=None, frame=None) -> None:
@@ -366,11 +361,10 @@ class BagRecorder:
             return
         rets = ", ".join(f"{a} {r:g}" for a, r in zip(self.agents, self._returns))
         self._log(self._last_ns, f"episode {self._episode} ended; returns: {rets}")
-        if reasons is not None:
-            for i, agent in enumerate(self.agents):
-                reason = reasons.get(agent, reasons.get(i)) if isinstance(reasons, Mapping) else None
-                if reason:
-                    self._log(self._last_ns, f"{agent} norm rationale: {reason}", level=10)
+        for i, agent in enumerate(self.agents):
+            reason = _reason_of(reasons, i, agent)
+            if reason:
+                self._log(self._last_ns, f"{agent} norm rationale: {reason}", level=10)
         self._offset_ns = self._last_ns + round(env.config.control_period * NS_PER_S)
         self._env, self._replay = None, None
 
@@ -405,12 +399,6 @@ class BagRecorder:
 # ---------------------------------------------------------------------------
 # Helpers
 # ---------------------------------------------------------------------------
-def _per_robot(values, agents) -> np.ndarray:
-    if isinstance(values, Mapping):
-        return np.array([values[a] for a in agents], dtype=np.float64)
-    return np.asarray(values, dtype=np.float64).reshape(len(agents))
-
-
 def _planar_poses(xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:
     poses = np.zeros((len(xy), 7))
     poses[:, :2] = xy
