@@ -234,6 +234,7 @@ def test_deploy_sim_over_dds_matches_the_env_thread_twist_stamped():
                         dds=settings(115, stamped=True))
     assert report["deployed"]["items_taken"] and "TwistStamped" in report["transport"]
     _assert_matches(report)
+    assert report["traffic"]["rexmit_bytes"] == 0  # nothing lost without injected loss
     assert report["traffic"]["received"] >= report["deployed"]["ticks"] * CONFIG.num_robots
 
 
@@ -250,7 +251,7 @@ def test_dds_reliability_recovers_lost_packets():
     report = deploy_sim(NearestItemPolicy(CONFIG, 3), CONFIG.replace(max_steps=2), seed=1, process=True,
                         timeout=10.0, transport="dds", dds=settings(117, loss_per_mille=50))
     _assert_matches(report)
-    assert report["traffic"]["suppressed"] > 0  # the loop re-sent while DDS was recovering
+    assert report["traffic"]["rexmit_bytes"] > 0  # lost cmd_vel packets, sent again by DDS
 
 
 def test_commands_dropped_before_dds_are_resent():

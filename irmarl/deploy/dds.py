@@ -45,7 +45,7 @@ import time
 from typing import Sequence
 
 import numpy as np
-from cyclonedds.core import InstanceState, Policy, Qos, ReadCondition, SampleState, ViewState, WaitSet
+from cyclonedds.core import InstanceState, Policy, Qos, ReadCondition, SampleState, Statistics, ViewState, WaitSet
 from cyclonedds.domain import Domain, DomainParticipant
 from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
@@ -116,7 +116,8 @@ class DdsTransport(Transport):
 
     ``tick_period`` [s] turns odometry stamps into pose sequence numbers (see the module doc).
     Counters: ``sent`` commands written, ``suppressed`` re-sends left to DDS reliability,
-    ``received`` pose reports, ``rejected`` odometry samples with non-finite poses.
+    ``received`` pose reports, ``rejected`` odometry samples with non-finite poses
+    (and :meth:`retransmitted_bytes`, what DDS reliability re-sent).
     """
 
     def __init__(self, num_robots: int, settings: DdsSettings = DdsSettings(), tick_period: float = 0.05):
@@ -184,6 +185,10 @@ class DdsTransport(Transport):
     def publishers(self) -> list[int]:
         """Matched ``odom`` publications per robot (a robot base reporting)."""
         return [r.get_subscription_matched_status().current_count for r in self._readers]
+
+    def retransmitted_bytes(self) -> int:
+        """Bytes of ``cmd_vel`` DDS has sent again because a reader did not acknowledge them."""
+        return sum(int(Statistics(w).data.get("rexmit_bytes", 0)) for w in self._writers)
 
     def wait_for_robots(self, timeout: float) -> bool:
         """Wait until every robot's ``cmd_vel`` and ``odom`` are matched (DDS discovery), at most

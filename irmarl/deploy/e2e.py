@@ -113,7 +113,7 @@ def deploy_sim(policy, config: WorldConfig, seed: int = 0, greedy: bool = True, 
             traffic = {"sent": link_end.sent, "received": link_end.received, "rejected": link_end.rejected,
                        "stale": loop.stale, "resent": loop.resent}
             if dds is not None:
-                traffic["suppressed"] = link_end.suppressed
+                traffic.update(suppressed=link_end.suppressed, rexmit_bytes=link_end.retransmitted_bytes())
     finally:
         if server is not None:
             server.join(timeout + 1.0)
