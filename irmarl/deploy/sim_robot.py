@@ -82,6 +82,7 @@ class UdpRobotLink:
 
     def publish(self, tick: int, stamp: float, poses: np.ndarray, orientations: np.ndarray,
                 velocities: np.ndarray) -> None:
+        """Each robot's (x, y, yaw) as a JSON pose (planar: orientations and velocities unused)."""
         if self.peer is not None:
             for i, pose in enumerate(poses):
                 self.sock.sendto(PoseReport(i, tick, stamp, Pose2D(*map(float, pose))).encode(), self.peer)
