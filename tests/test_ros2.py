@@ -263,6 +263,20 @@ def test_commands_dropped_before_dds_are_resent():
     _assert_matches(report)
 
 
+def test_missing_ros2_extra_is_a_clear_error(monkeypatch, tmp_path, capsys):
+    import sys
+
+    from irmarl.viz.record import record_main
+
+    for name in ("cyclonedds", "irmarl.deploy.dds", "rosbags", "irmarl.viz.bag"):
+        monkeypatch.setitem(sys.modules, name, None)  # as if the extra were not installed
+    with pytest.raises(ConfigError, match="transport.*ros2 extra"):
+        deploy_sim(NearestItemPolicy(CONFIG, 3), CONFIG, transport="dds")
+    with pytest.raises(SystemExit):
+        record_main(["--random", "--format", "mcap", "--out", str(tmp_path / "bag")])
+    assert "ros2 extra" in capsys.readouterr().err
+
+
 def test_deploy_sim_cli_over_dds(capsys):
     from irmarl.cli import main
 

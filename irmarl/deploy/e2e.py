@@ -11,6 +11,7 @@ and compares the two: items taken, cells after every grid step, returns and fina
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import json
 import subprocess
 import sys
@@ -18,7 +19,7 @@ import time
 
 import numpy as np
 
-from irmarl.games.config import WorldConfig
+from irmarl.games.config import ConfigError, WorldConfig
 from irmarl.deploy.dds_config import DdsSettings
 from irmarl.deploy.runtime import DeploymentLoop, EpisodeLog, GridRuntime
 from irmarl.deploy.sim_robot import SimRobotServer
@@ -62,12 +63,18 @@ def _spawn_process(config: WorldConfig, seed: int, randomization, timeout: float
     return proc, hello
 
 
+def _dds_module():
+    try:
+        return importlib.import_module("irmarl.deploy.dds")
+    except ImportError as err:
+        raise ConfigError("transport", f"dds needs the ros2 extra (pip install -e '.[ros2]'): {err}") from None
+
+
 def _open_transport(config: WorldConfig, dds: DdsSettings | None, address):
     if dds is None:
         return UdpTransport(address, config.num_robots)
-    from irmarl.deploy.dds import DdsTransport  # the ros2 extra
-
-    return DdsTransport(config.num_robots, dds, tick_period=config.physics_timestep * config.control_substeps)
+    return _dds_module().DdsTransport(config.num_robots, dds,
+                                      tick_period=config.physics_timestep * config.control_substeps)
 
 
 def _describe(dds: DdsSettings) -> str:
@@ -89,6 +96,8 @@ def deploy_sim(policy, config: WorldConfig, seed: int = 0, greedy: bool = True, 
     if transport not in ("udp", "dds"):
         raise ValueError(f"transport: must be 'udp' or 'dds', got {transport!r}")
     dds = (dds if dds is not None else DdsSettings()) if transport == "dds" else None
+    if dds is not None:
+        _dds_module()  # a clear error now rather than from the robots' process
     if process:
         proc, hello = _spawn_process(config, seed, randomization, timeout, dds)
         address, items = (hello.get("host"), hello.get("port")), np.array(hello["items"], dtype=np.int64)
@@ -96,9 +105,7 @@ def deploy_sim(policy, config: WorldConfig, seed: int = 0, greedy: bool = True, 
     else:
         link = None
         if dds is not None:
-            from irmarl.deploy.dds import DdsRobotLink
-
-            link = DdsRobotLink(config.num_robots, dds)
+            link = _dds_module().DdsRobotLink(config.num_robots, dds)
         server = SimRobotServer(config, seed, randomization, idle_timeout=timeout, link=link).start()
         address = server.address if dds is None else None
         items, proc = server.item_cells, None

@@ -180,9 +180,12 @@ def record_main(argv: list[str]) -> int:
         norm = _checkpoint_norm(args)
     name = f"{game_name(args.game)} {label} {a.backend} seed{a.seed}"
     if a.format == "mcap":
-        from irmarl.viz.bag import BagRecorder
+        try:
+            from irmarl.viz.bag import BagRecorder
 
-        recorder = BagRecorder(out, frames=a.frames)
+            recorder = BagRecorder(out, frames=a.frames)
+        except ImportError as err:
+            parser.error(f"--format mcap needs the ros2 extra (pip install -e '.[ros2]'): {err}")
         how = f"ros2 bag info {out}, or open {recorder.mcap_path} in Foxglove"
     else:
         from irmarl.viz.rerun_log import RerunRecorder
