@@ -109,6 +109,11 @@ def test_settings_refuse_bad_values():
     assert DdsSettings().topic("robot_0", "odom") == "rt/robot_0/odom"
     assert 'NetworkInterface name="lo"' in s.config_xml() and "127.0.0.1" in s.config_xml()
     assert DdsSettings(interface=None).config_xml() is None
+    from irmarl.deploy.dds import close_participant, open_participant
+
+    close_participant(open_participant(settings(122)))
+    with pytest.raises(ConfigError, match="domain_id.*another configuration"):
+        open_participant(settings(122, loss_per_mille=10))  # Cyclone reads a domain's config once per process
 
 
 # --- the transport on a real DDS stack ----------------------------------------------------

@@ -56,6 +56,7 @@ from irmarl.deploy import ros2_msgs as ros
 from irmarl.deploy.dds_config import DdsSettings
 from irmarl.deploy.messages import Control, PoseReport, TwistCommand
 from irmarl.deploy.transport import Transport
+from irmarl.games.config import ConfigError
 from irmarl.physics.scene import robot_namespace
 
 _TAKE_BATCH = 256
@@ -80,8 +81,8 @@ def open_participant(settings: DdsSettings) -> DomainParticipant:
         if settings.domain_id in _DOMAINS:
             known, _ = _DOMAINS[settings.domain_id]
             if known != config:
-                raise ValueError(f"domain_id: domain {settings.domain_id} is already open in this process with "
-                                 f"another configuration (interface or loss_per_mille differ)")
+                raise ConfigError("domain_id", f"domain {settings.domain_id} is already open in this process "
+                                               "with another configuration (interface or loss_per_mille differ)")
         else:
             _DOMAINS[settings.domain_id] = (config, None if config is None else Domain(settings.domain_id, config))
         return DomainParticipant(settings.domain_id)
