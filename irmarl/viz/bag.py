@@ -50,7 +50,7 @@ from irmarl.physics.scene import robot_namespace
 from irmarl.viz.rerun_log import _per_robot, _reason_of  # shared with the rerun recorder
 
 MAP_FRAME = "map"
-BAG_VERSION = 8  # rosbag2 metadata version: read by Humble's and Jazzy's ros2 bag (v9 is Jazzy's own)
+BAG_VERSION = 8  # rosbag2 metadata: Humble reads QoS profiles as the YAML string v8 writes (v9: a list)
 NS_PER_S = 1_000_000_000
 ITEM_LOOKS = {  # marker type, scale (x, y, z) [m], height of the centre [m], colour: as the MJCF assets
     "pile": ("SPHERE", (0.22, 0.22, 0.07), 0.0, (0.96, 0.97, 1.0, 1.0)),
