@@ -214,3 +214,31 @@ def test_bad_config_names_the_key(data, overrides, key):
     with pytest.raises(ConfigError) as err:
         build_run_config(data, overrides)
     assert err.value.field == key
+
+
+def test_a_reduced_budget_run_is_pinned():
+    """Five iterations of the Figure 2 config (16 worlds, seed 7): the numbers this trainer produced
+    when it was written (the layout move and refactors must not change learning). Counts are exact;
+    losses carry float noise from the BLAS kernels of another CPU, hence the relative tolerance."""
+    cfg = load_run_config(train_config("ssg_irppo"), ["--num_envs", "16", "--num_steps", "50", "--num_minibatches",
+                                                      "4", "--update_epochs", "4", "--total_steps", "4000",
+                                                      "--seed", "7", "--quiet", "true"])
+    trainer = Trainer(cfg.args, cfg.env)
+    for _ in range(5):
+        m = trainer.iterate()
+    assert (m["return"], m["taken_fraction"], m["coop_per_episode"], m["episodes"]) == (2.421875, 0.775, 3.875, 16.0)
+    assert (m["reputation"], m["reputation_in_force"]) == (0.609375, pytest.approx(0.6009375, abs=1e-12))
+    assert m["pg_loss"] == pytest.approx(-0.0010598590597510338, rel=1e-4)
+    assert m["v_loss"] == pytest.approx(0.06577403843402863, rel=1e-4)
+    assert m["entropy"] == pytest.approx(1.5924673080444336, rel=1e-5)
+
+
+def test_taken_fraction_counts_items_taken_per_episode():
+    """Items (piles, or hares and stags) taken per episode over the items there are: the same
+    definition as irmarl.training.evaluate's; in the stag hunt a stag counts once, not per hunter."""
+    from irmarl.training.ippo import summarize
+
+    z = np.zeros((2, 4))
+    records = [{"raw": z, "scaled": z, "events": {"hares": z, "stags": np.array([[1, 1, 0, 0], [0] * 4])},
+                "taken": np.array([3, 6]), "length": np.array([30, 12]), "reputations": z}]
+    assert summarize(records, num_items=6, coop_event="stags")["taken_fraction"] == pytest.approx(9 / 12)
