@@ -173,7 +173,7 @@ def test_per_episode_verdicts_are_the_threshold_rule(scoring, tmp_path):
     np.testing.assert_array_equal(verdicts, THRESHOLD(data), err_msg=f"scores for 0..5 piles: {norm.last_scores[0]}")
     if scoring == "yes_probability":  # and not on a knife edge: the prompt-cache state moves P(yes) a few
         margin = np.abs(norm.last_scores[0] - 0.5)  # hundredths (0.52 for 4 piles with alternating examples)
-        assert margin.min() > 0.1, f"P(yes) for 0..5 piles: {norm.last_scores[0]}"
+        assert margin.min() > 0.05, f"P(yes) for 0..5 piles: {norm.last_scores[0]}"
 
 
 def test_embedded_continuous_scores(server, tmp_path):

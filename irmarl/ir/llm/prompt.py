@@ -136,13 +136,18 @@ def robot_lines(game: str, records: list[RobotRecord], episodes: float) -> str:
 
 
 def example_values(act_threshold: float) -> list[tuple[float, bool]]:
-    """Worked examples of the threshold rule: (acts per episode, good), alternating good and bad."""
+    """Worked examples of the threshold rule: (acts per episode, good), good ones not alternating.
+
+    With strictly alternating examples ending on "yes" the 135M default model leaned to "no" next:
+    P(yes) for 4 piles per episode was 0.51 (the verdict on a knife edge, moved by llama.cpp's
+    prompt-cache state). In this order the counts 0..5 got 0.09, 0.75, 0.76, 0.85, 0.61, 0.88.
+    """
     t = float(act_threshold)
     if t <= 0:
         return [(2.0, True), (0.0, True), (1.0, True)]
     below = round(t / 2, 2) if t >= 2 else 0.0
-    return [(t + 2, True), (0.0, False), (t + 1, True), (below, False), (t, True), (0.0, False),
-            (2 * t + 2, True)]
+    return [(t + 2, True), (0.0, False), (t + 1, True), (t, True), (below, False), (2 * t + 2, True),
+            (0.0, False), (t + 3, True)]
 
 
 def yes_question(game: str, acts: float, per_episode: bool) -> str:
