@@ -8,6 +8,11 @@ MuJoCo worlds and runs their control periods. ``mujoco.mj_step`` holds the
 GIL (measured: two threads stepping two worlds ran 0.8x the speed of one), so
 threads cannot use both cores; processes can. Only the target and reached
 cells (a few hundred bytes) cross the pipes each step, never an MjData.
+
+With a :class:`~irmarl.physics.randomize.RandomizationConfig` every world draws its
+robots from its own stream (:func:`world_randomization_rng`), so a run does not depend
+on how the worlds are split over workers. :meth:`BatchedPhysicsEnv.state_dict` holds
+everything a bit-identical continuation needs (for checkpoints and resume).
 """
 
 from __future__ import annotations
@@ -20,23 +25,32 @@ import numpy as np
 from irmarl.envs.grid import BatchedGridEnv
 from irmarl.games import seeding
 from irmarl.games.config import WorldConfig
+from irmarl.physics.randomize import RandomizationConfig
 from irmarl.physics.world import PhysicsError, PhysicsWorld
 from irmarl.validation import check_int
+
+
+def world_randomization_rng(seed: int, world: int) -> np.random.Generator:
+    """World ``world``'s randomization stream in a batched env seeded with ``seed`` (its own,
+    next to the seed contract's layout and heading streams, so the worker split cannot matter)."""
+    return np.random.default_rng([seed, 2, world])
 
 
 class _Slice:
     """Worlds ``index`` of the batch, simulated in this process."""
 
-    def __init__(self, config: WorldConfig, item_kinds: Sequence[str], index: np.ndarray):
+    def __init__(self, config: WorldConfig, item_kinds: Sequence[str], index: np.ndarray, seed: int,
+                 randomization: RandomizationConfig | None):
         self.index = index
-        self.worlds = [PhysicsWorld(config, item_kinds) for _ in index]
+        self.worlds = [PhysicsWorld(config, item_kinds, randomization) for _ in index]
+        self.rand_rngs = [world_randomization_rng(seed, int(b)) for b in index]
 
     def handle(self, command: str, payload):
         if command == "drive":  # payload: targets of this slice, (len, N, 2)
             return np.stack([w.drive(t) for w, t in zip(self.worlds, payload)])
         if command == "reset":  # payload: [(local index, robot cells, item cells, headings)]
             for i, robots, items, headings in payload:
-                self.worlds[i].reset(robots, items, headings)
+                self.worlds[i].reset(robots, items, headings, rng=self.rand_rngs[i])
             return None
         if command == "hide":  # payload: [(local index, item)]
             for i, k in payload:
@@ -44,13 +58,22 @@ class _Slice:
             return None
         if command == "cells":
             return np.stack([w.cells() for w in self.worlds])
+        if command == "state":
+            return [w.state_dict() for w in self.worlds]
+        if command == "load":  # payload: one state_dict per world of this slice
+            for world, state in zip(self.worlds, payload):
+                world.load_state_dict(state)
+            return None
         raise ValueError(f"unknown command {command!r}")
 
 
-def _worker(conn, config: WorldConfig, item_kinds: Sequence[str], index: np.ndarray) -> None:
-    part = _Slice(config, item_kinds, index)
+def _worker(conn, *slice_args) -> None:
+    part = _Slice(*slice_args)
     while True:
-        command, payload = conn.recv()
+        try:
+            command, payload = conn.recv()
+        except (EOFError, OSError):  # the parent is gone (e.g. killed): nothing left to serve
+            return
         if command == "close":
             conn.close()
             return
@@ -63,12 +86,15 @@ def _worker(conn, config: WorldConfig, item_kinds: Sequence[str], index: np.ndar
 
 
 class BatchedPhysicsEnv(BatchedGridEnv):
-    """``num_envs`` MuJoCo worlds with auto-reset; ``workers`` > 1 runs them in that many processes."""
+    """``num_envs`` MuJoCo worlds with auto-reset; ``workers`` > 1 runs them in that many processes;
+    ``randomization`` switches domain randomization on in every world."""
 
-    def __init__(self, config: WorldConfig, num_envs: int, seed: int = 0, workers: int = 2):
+    def __init__(self, config: WorldConfig, num_envs: int, seed: int = 0, workers: int = 2,
+                 randomization: RandomizationConfig | None = None):
         self._conns, self._procs = [], []  # first: close() (and __del__) must work on a refused config
         check_int("workers", workers, 1)
         super().__init__(config, num_envs, seed)
+        self.randomization = randomization
         self.workers = min(workers, num_envs)
         self.heading_rng = seeding.heading_rng(seed)
         self._slices = [s for s in np.array_split(np.arange(num_envs), self.workers) if len(s)]
@@ -76,13 +102,14 @@ class BatchedPhysicsEnv(BatchedGridEnv):
         self._slice_of = np.concatenate([np.full(len(s), k) for k, s in enumerate(self._slices)])
         self._local_of = np.concatenate([np.arange(len(s)) for s in self._slices])
         self._local: _Slice | None = None
+        slice_args = lambda index: (config, self.game.item_kinds, index, seed, randomization)  # noqa: E731
         if self.workers == 1:
-            self._local = _Slice(config, self.game.item_kinds, self._slices[0])
+            self._local = _Slice(*slice_args(self._slices[0]))
         else:
             ctx = mp.get_context("spawn")
             for index in self._slices:
                 parent, child = ctx.Pipe()
-                proc = ctx.Process(target=_worker, args=(child, config, self.game.item_kinds, index), daemon=True)
+                proc = ctx.Process(target=_worker, args=(child, *slice_args(index)), daemon=True)
                 proc.start()
                 self._conns.append(parent)
                 self._procs.append(proc)
@@ -117,6 +144,22 @@ class BatchedPhysicsEnv(BatchedGridEnv):
     def world_cells(self) -> np.ndarray:
         """(B, N, 2) cells read from every world's real robot poses."""
         return np.concatenate(self._broadcast([("cells", None) for _ in self._slices]))
+
+    # --- checkpointing ------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        """The grid env's state, the heading stream and every world's (in world order)."""
+        state = super().state_dict()
+        state["heading_rng"] = self.heading_rng.bit_generator.state
+        state["worlds"] = [w for part in self._broadcast([("state", None) for _ in self._slices]) for w in part]
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        worlds = state["worlds"]
+        if len(worlds) != self.num_envs:
+            raise ValueError(f"state: holds {len(worlds)} worlds, this env has {self.num_envs}")
+        super().load_state_dict(state)
+        self.heading_rng.bit_generator.state = state["heading_rng"]
+        self._broadcast([("load", [worlds[b] for b in index]) for index in self._slices])
 
     # --- the step pipeline's backend hooks --------------------------------------------
     def realise(self, targets: np.ndarray) -> np.ndarray:

@@ -7,6 +7,7 @@ robots, and resets finished worlds automatically.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,6 +61,17 @@ class BatchedGridEnv:
         self.game.reset_where(self.state, done, self.rng)
         self._reset_worlds(np.flatnonzero(done))
         return BatchStep(obs=self.observe(), outcome=outcome, done=done)
+
+    # --- checkpointing: numpy arrays and plain data (the trainer turns arrays into tensors) ---------
+    def state_dict(self) -> dict:
+        """The layout stream and every world's game state: a grid run continues exactly from it."""
+        return {"rng": self.rng.bit_generator.state,
+                "game_state": {f.name: getattr(self.state, f.name).copy() for f in dataclasses.fields(self.state)}}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.rng.bit_generator.state = state["rng"]
+        for name, value in state["game_state"].items():
+            setattr(self.state, name, np.array(value))
 
     # --- the pipeline's backend hooks (irmarl.games.step.Realiser) and the auto-reset's ---------
     def realise(self, targets: np.ndarray) -> np.ndarray:

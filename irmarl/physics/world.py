@@ -12,6 +12,7 @@ Domain randomization (:mod:`irmarl.physics.randomize`) is off unless a
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Sequence
 
@@ -24,6 +25,10 @@ from irmarl.physics import controller
 from irmarl.physics.randomize import EpisodeParams, ModelRandomizer, RandomizationConfig
 from irmarl.physics.scene import build_scene, item_namespace, robot_namespace
 
+
+# What mj_getState/mj_setState carry for an exact continuation: time, qpos, qvel, ctrl, the
+# solver's warm start and the applied forces (everything mj_step reads from mjData).
+_INTEGRATION = mujoco.mjtState.mjSTATE_INTEGRATION
 
 # qpos and qvel widths of a joint: a free joint is a position and a quaternion (7) moving with
 # 6 dofs, a ball joint a quaternion (4) with 3; slide and hinge joints take one of each.
@@ -292,6 +297,52 @@ class PhysicsWorld:
     def hide_item(self, index: int) -> None:
         """Take a cleared pile / caught prey out of sight (alpha 0; items never collide)."""
         self.model.geom_rgba[self._item_geoms[index], 3] = 0.0
+
+    # --- checkpointing ------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        """Everything that makes a continuation from here bit-identical, as numpy arrays and
+        plain data: MuJoCo's integration state, the items' places and visibility, the drive
+        bookkeeping and, with randomization on, this episode's draw, its stream and the
+        latency history. The model itself is rebuilt from the config."""
+        m, d = self.model, self.data
+        mj_state = np.empty(mujoco.mj_stateSize(m, _INTEGRATION))
+        mujoco.mj_getState(m, d, mj_state, _INTEGRATION)
+        state = {"mj_state": mj_state, "item_pos": m.body_pos[self._item_body].copy(),
+                 "item_hidden": np.array([bool((m.geom_rgba[g, 3] == 0).all()) for g in self._item_geoms]),
+                 "control_steps": self.control_steps, "last_wheel_commands": self.last_wheel_commands.copy(),
+                 "last_target_cells": self.last_target_cells.copy(),
+                 "last_tracking_error": self.last_tracking_error.copy(), "randomization": None}
+        if self.params is not None:
+            state["randomization"] = {"params": dataclasses.asdict(self.params),
+                                      "rng": self._rand_rng.bit_generator.state,
+                                      "command_history": self._command_history.copy()}
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        """Continue from :meth:`state_dict` of a world built from the same config; the
+        randomization stream is restored in place, so a caller that owns it sees it too."""
+        m, d = self.model, self.data
+        drawn = state["randomization"]
+        if (drawn is None) != (self.randomization is None):
+            raise ValueError(f"world state: saved with randomization {'off' if drawn is None else 'on'}, "
+                             f"this world has it {'off' if self.randomization is None else 'on'}")
+        if drawn is not None:
+            self.params = EpisodeParams(**{k: np.array(v) if isinstance(v, np.ndarray) else v
+                                           for k, v in drawn["params"].items()})
+            self._randomizer.apply(self.params, d)  # also mj_setConst, as at the reset that drew it
+            self._rand_rng.bit_generator.state = drawn["rng"]
+            self._command_history = np.array(drawn["command_history"], dtype=np.float64)
+        m.body_pos[self._item_body] = state["item_pos"]
+        for j, hidden in enumerate(np.asarray(state["item_hidden"], dtype=bool)):
+            m.geom_rgba[self._item_geoms[j]] = self._item_rgba[j]
+            if hidden:
+                self.hide_item(j)
+        self.control_steps = int(state["control_steps"])
+        self.last_wheel_commands[:] = state["last_wheel_commands"]
+        self.last_target_cells = np.array(state["last_target_cells"], dtype=np.int64)
+        self.last_tracking_error = np.array(state["last_tracking_error"], dtype=np.float64)
+        mujoco.mj_setState(m, d, np.asarray(state["mj_state"], dtype=np.float64), _INTEGRATION)
+        mujoco.mj_forward(m, d)  # body and geom positions for renders (leaves the warm start alone)
 
     # --- state readout ------------------------------------------------------------------
     def poses(self) -> np.ndarray:
