@@ -37,7 +37,8 @@ def _train(argv: list[str]) -> int:
     except FileNotFoundError as err:
         raise ConfigError("config", str(err)) from None
     cfg = load_run_config(path, rest)
-    out = train(cfg.args, cfg.env, llm=cfg.llm, resume=known.resume, callbacks=training_callbacks(cfg.args))
+    out = train(cfg.args, cfg.env, llm=cfg.llm, randomization=cfg.randomization, resume=known.resume,
+                callbacks=training_callbacks(cfg.args))
     print(f"run written to {out}")
     return 0
 

@@ -56,6 +56,9 @@ def keep_freed_memory() -> bool:
         return False
 
 
+BACKENDS = ("grid", "physics")
+
+
 @dataclass
 class Args:
     name: str = "ssg_irppo"
@@ -69,7 +72,14 @@ class Args:
     total_steps: int = 2_000_000
     """Environment steps to train for (grid steps x parallel worlds)."""
     num_envs: int = 64
-    """Parallel worlds in the batched grid backend."""
+    """Parallel worlds of the batched backend."""
+    backend: str = "grid"
+    """Where the worlds run: grid (BatchedGridEnv) or physics (BatchedPhysicsEnv: MuJoCo TurtleBot3s)."""
+    physics_workers: int = 2
+    """backend physics: worker processes the worlds are split over (results do not depend on it)."""
+    init_checkpoint: str = ""
+    """Start a fresh run from this checkpoint's actor and critic weights (fine-tuning, e.g. a
+    grid-trained policy on physics); optimizer, counters and random streams start fresh."""
     num_steps: int = 50
     """Rollout length per world per iteration."""
     transform: str = "reputation"
@@ -133,11 +143,12 @@ class Args:
     def validate(self, num_robots: int | None = None) -> None:
         """Raise :class:`ConfigError` naming the first bad field (``num_robots`` checks scripted_robots)."""
         for key, allowed in (("transform", TRANSFORMS), ("norm", NORMS), ("norm_period", ("episode", "batch")),
+                             ("backend", BACKENDS),
                              ("initial_reputation", INITIAL), ("rerun", ("off", "save", "spawn", "connect")),
                              ("scripted_policy", SCRIPTED)):
             check_choice(key, getattr(self, key), allowed)
         for key in ("total_steps", "num_envs", "num_steps", "num_minibatches", "update_epochs", "hidden_size",
-                    "checkpoint_every", "torch_threads", "rerun_eval_every"):
+                    "checkpoint_every", "torch_threads", "rerun_eval_every", "physics_workers"):
             check_int(key, getattr(self, key), 1)
         if self.num_envs * self.num_steps % self.num_minibatches:
             raise ConfigError("num_minibatches", f"must divide num_envs * num_steps = "
@@ -148,6 +159,8 @@ class Args:
                                ("norm_threshold", 0, 1e6)):
             check_number(key, getattr(self, key), low, high, low_open=True)
         check_number("placebo_rate", self.placebo_rate, 0, 1)
+        if not isinstance(self.init_checkpoint, str):
+            raise ConfigError("init_checkpoint", f"must be a path (str), got {self.init_checkpoint!r}")
         robots = self.scripted_robots
         if not isinstance(robots, list) or not all(isinstance(i, int) and not isinstance(i, bool) for i in robots):
             raise ConfigError("scripted_robots", f"must be a list of robot indices, got {robots!r}")
@@ -368,6 +381,33 @@ def summarize(records: list[dict], num_items: int, coop_event: str,
 
 
 # ---------------------------------------------------------------------------
+# Env state in checkpoints: the envs speak numpy (they import no torch), checkpoints tensors
+# ---------------------------------------------------------------------------
+def to_tensors(value):
+    """numpy arrays -> tensors and numpy scalars -> Python numbers, through dicts and lists."""
+    if isinstance(value, np.ndarray):
+        return torch.from_numpy(np.ascontiguousarray(value))
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, dict):
+        return {k: to_tensors(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_tensors(v) for v in value]
+    return value
+
+
+def to_arrays(value):
+    """The inverse of :func:`to_tensors`: tensors -> numpy arrays (copies), through dicts and lists."""
+    if isinstance(value, torch.Tensor):
+        return value.numpy().copy()
+    if isinstance(value, dict):
+        return {k: to_arrays(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [to_arrays(v) for v in value]
+    return value
+
+
+# ---------------------------------------------------------------------------
 # The trainer
 # ---------------------------------------------------------------------------
 class Trainer:
@@ -375,8 +415,11 @@ class Trainer:
 
     def __init__(self, args: Args, env_config: WorldConfig, norm: Norm | None = None, env=None):
         """``norm``: the built norm (irmarl.ir.factory.make_norm); may be omitted for the threshold
-        norm. ``env``: a batched env (default: the grid backend with ``args.num_envs`` worlds)."""
+        norm. ``env``: a batched env (default: the grid backend with ``args.num_envs`` worlds; the
+        physics backend's is built by irmarl.training.runs.make_env, which ``train`` uses)."""
         args.validate(env_config.num_robots)
+        if env is None and args.backend != "grid":
+            raise ConfigError("backend", f"{args.backend!r}: pass the env (irmarl.training.runs.make_env)")
         if norm is None:
             if args.norm != "threshold":
                 raise ConfigError("norm", f"{args.norm!r} must be built by irmarl.ir.factory.make_norm and passed in")
@@ -554,15 +597,14 @@ class Trainer:
 
     # --- checkpoints: tensors and plain data only (loadable with torch.load(weights_only=True)) -----
     def state_dict(self) -> dict:
-        s, tr = self.env.state, self.tracker
+        tr = self.tracker
         tensor = lambda a: torch.from_numpy(np.ascontiguousarray(a))  # noqa: E731
         return {"args": asdict(self.args), "env_config": asdict(self.env_config),
                 "agents": self.agents.state_dict(), "optimizer": self.optimizer.state_dict(),
                 "iteration": self.iteration, "global_step": self.global_step,
-                "torch_rng": torch.get_rng_state(), "env_rng": self.env.rng.bit_generator.state,
+                "torch_rng": torch.get_rng_state(), "env": to_tensors(self.env.state_dict()),
                 "rep_rng": self.rep_rng.bit_generator.state, "script_rng": self.script_rng.bit_generator.state,
                 "norm": self.norm.state_dict(),
-                "game_state": {k: tensor(getattr(s, k)) for k in ("robot_cells", "item_cells", "item_alive", "steps")},
                 "reputations": tensor(self.reputations), "next_obs": tensor(self.next_obs),
                 "tracker": {"raw": tensor(tr.raw), "scaled": tensor(tr.scaled), "taken": tensor(tr.taken),
                             "length": tensor(tr.length), "events": {k: tensor(v) for k, v in tr.events.items()}},
@@ -574,12 +616,13 @@ class Trainer:
         self.optimizer.load_state_dict(state["optimizer"])
         self.iteration, self.global_step = state["iteration"], state["global_step"]
         torch.set_rng_state(state["torch_rng"])
-        self.env.rng.bit_generator.state = state["env_rng"]
+        if "env" in state:
+            self.env.load_state_dict(to_arrays(state["env"]))
+        else:  # written before the envs saved their own state (grid runs only)
+            self.env.load_state_dict({"rng": state["env_rng"], "game_state": to_arrays(state["game_state"])})
         self.rep_rng.bit_generator.state = state["rep_rng"]
         self.script_rng.bit_generator.state = state["script_rng"]
         self.norm.load_state_dict(state["norm"])
-        for k, v in state["game_state"].items():
-            setattr(self.env.state, k, array(v))
         self.reputations = array(state["reputations"])
         self.env.set_reputations(self.reputations)
         self.next_obs = array(state["next_obs"])

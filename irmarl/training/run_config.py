@@ -9,10 +9,15 @@ game's fields (irmarl.games.config) in an ``[env]`` table::
     [env]
     cost = 1.5
 
-and, for the ``llm`` norm, the evaluator's fields in an ``[llm]`` table.
+and, for the ``llm`` norm, the evaluator's fields in an ``[llm]`` table. With
+``backend = "physics"`` a ``[randomization]`` table (fields of
+:class:`irmarl.physics.randomize.RandomizationConfig`; present = on, even empty)
+switches domain randomization on.
 Overrides use the same names: ``--seed 3``, ``--total_steps 1e5``,
-``--env.cost 2``, ``--scripted_robots 2,3``. Unknown keys and bad values fail
-before training starts, with the key named.
+``--env.cost 2``, ``--scripted_robots 2,3``, ``--randomization.friction 0.6``,
+``--randomization on`` (the defaults) or ``off``; ``--init PATH`` is
+``--init_checkpoint PATH``. Unknown keys and bad values fail before training
+starts, with the key named.
 """
 
 from __future__ import annotations
@@ -29,16 +34,22 @@ import tomli_w
 from irmarl.games.config import ConfigError, WorldConfig, game_name, make_config
 from irmarl.training.ippo import Args
 from irmarl.ir.llm.config import LLMConfig
+from irmarl.physics.randomize import RandomizationConfig
+
+ALIASES = {"init": "init_checkpoint"}
+"""Short names of training keys on the command line."""
 
 
 @dataclass
 class RunConfig:
-    """Everything one training run is configured by: the trainer's hyperparameters, the world, and
-    the LLM evaluator's settings (used only by ``norm = "llm"``; the trainer never sees them)."""
+    """Everything one training run is configured by: the trainer's hyperparameters, the world,
+    the LLM evaluator's settings (used only by ``norm = "llm"``; the trainer never sees them) and
+    the physics backend's domain randomization (None: off)."""
 
     args: Args
     env: WorldConfig
     llm: LLMConfig = dataclasses.field(default_factory=LLMConfig)
+    randomization: RandomizationConfig | None = None
 
 
 def _coerce(key: str, value: Any, kind: type) -> Any:
@@ -99,22 +110,55 @@ def parse_overrides(tokens: list[str]) -> dict[str, str]:
     return out
 
 
+def _switch(key: str, value: Any) -> bool:
+    if isinstance(value, bool):
+        return value
+    if str(value).lower() in ("on", "true", "1", "yes"):
+        return True
+    if str(value).lower() in ("off", "false", "0", "no"):
+        return False
+    raise ConfigError(key, f"expected on or off, got {value!r}")
+
+
+def _build_randomization(table: dict[str, Any] | None) -> RandomizationConfig | None:
+    if table is None:
+        return None
+    types = _fields(RandomizationConfig)
+    for key in table:
+        if key not in types:
+            raise ConfigError(f"randomization.{key}", f"unknown field of RandomizationConfig; known: {sorted(types)}")
+    try:
+        return RandomizationConfig(**{k: _coerce(f"randomization.{k}", v, types[k]) for k, v in table.items()})
+    except ConfigError as err:
+        field = err.field if err.field.startswith("randomization.") else f"randomization.{err.field}"
+        raise ConfigError(field, str(err).split(": ", 1)[1]) from None
+
+
 def build_run_config(data: dict[str, Any], overrides: dict[str, str] | None = None) -> RunConfig:
     """A validated :class:`RunConfig` from a parsed TOML dict and string overrides."""
     data = dict(data)
     env_table = dict(data.pop("env", {}) or {})
     llm_table = dict(data.pop("llm", {}) or {})
+    rand_table = data.pop("randomization", None)
+    if rand_table is not None and not isinstance(rand_table, dict):
+        raise ConfigError("randomization", f"must be a table of RandomizationConfig fields, got {rand_table!r}")
+    rand_table = None if rand_table is None else dict(rand_table)
     for key, value in (overrides or {}).items():
         if key.startswith("env."):
             env_table[key[4:]] = value
         elif key.startswith("llm."):
             llm_table[key[4:]] = value
+        elif key == "randomization":  # on: the table as it is (or the defaults); off: none
+            rand_table = (rand_table or {}) if _switch(key, value) else None
+        elif key.startswith("randomization."):
+            rand_table = {**(rand_table or {}), key[len("randomization."):]: value}
         else:
-            data[key] = value
+            data[ALIASES.get(key, key)] = value
     arg_types = _fields(Args)
     for key in data:
         if key not in arg_types:
-            raise ConfigError(key, f"unknown training key; known: {sorted(arg_types)}, [env] and [llm] fields")
+            raise ConfigError(key, f"unknown training key; known: {sorted(arg_types)}, [env], [llm] and "
+                              "[randomization] fields")
     llm_types = _fields(LLMConfig)
     for key in llm_table:
         if key not in llm_types:
@@ -137,7 +181,11 @@ def build_run_config(data: dict[str, Any], overrides: dict[str, str] | None = No
     except ConfigError as err:
         raise ConfigError(f"env.{err.field}", str(err).split(": ", 1)[1]) from None
     args.validate(env.num_robots)
-    return RunConfig(args, env, llm)
+    randomization = _build_randomization(rand_table)
+    if randomization is not None and args.backend != "physics":
+        raise ConfigError("randomization", f"domain randomization needs backend = \"physics\", "
+                          f"this run's is {args.backend!r}")
+    return RunConfig(args, env, llm, randomization)
 
 
 def load_run_config(path: str | Path, overrides: list[str] | None = None) -> RunConfig:
@@ -151,9 +199,12 @@ def load_run_config(path: str | Path, overrides: list[str] | None = None) -> Run
     return build_run_config(data, parse_overrides(overrides or []))
 
 
-def dump_run_config(args: Args, env: WorldConfig, llm: LLMConfig | None = None) -> str:
+def dump_run_config(args: Args, env: WorldConfig, llm: LLMConfig | None = None,
+                    randomization: RandomizationConfig | None = None) -> str:
     """The resolved config as TOML (loads back to the same dataclasses)."""
     tables = {"env": dataclasses.asdict(env)}
     if args.norm == "llm":
         tables["llm"] = dataclasses.asdict(llm if llm is not None else LLMConfig())
+    if randomization is not None:
+        tables["randomization"] = dataclasses.asdict(randomization)
     return tomli_w.dumps({**dataclasses.asdict(args), **tables})

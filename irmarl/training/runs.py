@@ -18,10 +18,14 @@ from typing import Protocol, Sequence
 
 import numpy as np
 
-from irmarl.games.config import ConfigError, WorldConfig
+from irmarl.envs.batched_physics import BatchedPhysicsEnv
+from irmarl.envs.grid import BatchedGridEnv
+from irmarl.games.config import ConfigError, WorldConfig, make_config
+from irmarl.games.step import StepPipeline
 from irmarl.ir import Norm
 from irmarl.ir.factory import make_norm
 from irmarl.ir.llm.config import LLMConfig
+from irmarl.physics.randomize import RandomizationConfig
 from irmarl.training import checkpoint
 from irmarl.training.baselines import random_policy_metrics, theoretical_max_return
 from irmarl.training.ippo import Args, Trainer
@@ -32,6 +36,8 @@ METRICS = "metrics.csv"
 REASONS = "llm_reasons.jsonl"  # the norm's rationale (an LLM's reasons) per robot, one line per iteration
 # Differ between an interrupted and an uninterrupted run by design (wall clock).
 TIMING_KEYS = ("sps",)
+# Args a resumed run may change: they do not change what it computes.
+RESUMABLE_CHANGES = ("quiet", "total_steps", "physics_workers")
 
 
 def run_dir(args: Args) -> Path:
@@ -90,6 +96,38 @@ def build_norm(args: Args, env_config: WorldConfig, llm: LLMConfig | None, out: 
                      llm=llm, context=dataclasses.asdict(env_config))
 
 
+def make_env(args: Args, env_config: WorldConfig, randomization: RandomizationConfig | None = None):
+    """The run's batched env: ``args.num_envs`` worlds on ``args.backend``, seeded with ``args.seed``."""
+    if args.backend == "grid":
+        if randomization is not None:
+            raise ConfigError("randomization", "domain randomization needs backend = \"physics\"")
+        return BatchedGridEnv(env_config, args.num_envs, seed=args.seed)
+    return BatchedPhysicsEnv(env_config, args.num_envs, seed=args.seed, workers=args.physics_workers,
+                             randomization=randomization)
+
+
+def initial_weights(args: Args, env_config: WorldConfig) -> dict:
+    """The actor and critic weights of ``args.init_checkpoint``, refused (ConfigError naming
+    ``init_checkpoint``) unless its robots, observations and networks are this run's."""
+    path = Path(args.init_checkpoint)
+    if not path.is_file():
+        raise ConfigError("init_checkpoint", f"no such file: {path}")
+    try:
+        state = checkpoint.load(path)
+    except checkpoint.CheckpointError as err:
+        raise ConfigError("init_checkpoint", str(err)) from None
+    theirs = Args(**state["args"])
+    their_world = make_config(theirs.game, **state["env_config"])
+    for what, mine, its in (("robots", env_config.num_robots, their_world.num_robots),
+                            ("observation size", StepPipeline(env_config).obs_size,
+                             StepPipeline(their_world).obs_size),
+                            ("hidden_size", args.hidden_size, theirs.hidden_size),
+                            ("share_parameters", args.share_parameters, theirs.share_parameters)):
+        if mine != its:
+            raise ConfigError("init_checkpoint", f"{path} was trained with {what} {its}, this run has {mine}")
+    return state["agents"]
+
+
 class TrainingCallback(Protocol):
     """What :func:`train` calls besides writing the run: progress displays, recorders (irmarl.viz)."""
 
@@ -120,10 +158,13 @@ class ProgressBar:
         self.bar.close()
 
 
-def train(args: Args, env_config: WorldConfig, *, llm: LLMConfig | None = None, resume: bool = False,
+def train(args: Args, env_config: WorldConfig, *, llm: LLMConfig | None = None,
+          randomization: RandomizationConfig | None = None, resume: bool = False,
           norm: Norm | None = None, callbacks: Sequence[TrainingCallback] = ()) -> Path:
     """Train (or resume) one run; returns its directory.
 
+    The worlds run on ``args.backend`` (:func:`make_env`; ``randomization`` needs the physics
+    backend). A fresh run starts from ``args.init_checkpoint``'s weights when it names one.
     ``norm`` overrides the run's own (built from ``args`` and ``llm`` otherwise; then
     it is closed at the end). ``callbacks`` see the start, every iteration and the end;
     a progress bar is added unless ``args.quiet``.
@@ -133,23 +174,45 @@ def train(args: Args, env_config: WorldConfig, *, llm: LLMConfig | None = None, 
     if not resume and (ckpt.exists() or metrics_path.exists()):
         raise ConfigError("name", f"{out} already holds a run; pass --resume to continue it "
                           "or choose another --name / --seed (nothing was overwritten)")
+    args.validate(env_config.num_robots)
+    rand_state = None if randomization is None else dataclasses.asdict(randomization)
+    state = checkpoint.load(ckpt) if resume and ckpt.exists() else None
+    if state is not None:
+        saved = {k: v for k, v in state["args"].items() if k not in RESUMABLE_CHANGES}
+        now = {k: v for k, v in dataclasses.asdict(args).items() if k not in RESUMABLE_CHANGES}
+        if saved != now or state["env_config"] != dataclasses.asdict(env_config) or \
+                state.get("randomization") != rand_state:
+            raise ConfigError("config", f"--resume: {ckpt} was written with a different config")
+    weights = initial_weights(args, env_config) if args.init_checkpoint and state is None else None
     out.mkdir(parents=True, exist_ok=True)
     own_norm = norm is None
-    trainer = Trainer(args, env_config, build_norm(args, env_config, llm, out) if own_norm else norm)
-    if resume:
-        if ckpt.exists():
-            state = checkpoint.load(ckpt)
-            saved = {k: v for k, v in state["args"].items() if k not in ("quiet", "total_steps")}
-            now = {k: v for k, v in dataclasses.asdict(args).items() if k not in ("quiet", "total_steps")}
-            if saved != now or state["env_config"] != dataclasses.asdict(env_config):
-                raise ConfigError("config", f"--resume: {ckpt} was written with a different config")
+    env = make_env(args, env_config, randomization)
+    try:
+        trainer = Trainer(args, env_config, build_norm(args, env_config, llm, out) if own_norm else norm, env=env)
+        if state is not None:
             trainer.load_state_dict(state)
-        # Rows written after the checkpoint (or, with none, by an attempt that died before its
-        # first one) are recomputed, so drop them.
-        _truncate_metrics(metrics_path, trainer.iteration)
-        _truncate_reasons(out / REASONS, trainer.iteration)
-    (out / "config.toml").write_text(dump_run_config(args, env_config, llm))
-    llm_state = dataclasses.asdict(llm) if llm is not None and args.norm == "llm" else None
+        elif weights is not None:  # fine-tuning: the checkpoint's policy acts in the first rollout
+            trainer.agents.load_state_dict(weights)
+        if resume:
+            # Rows written after the checkpoint (or, with none, by an attempt that died before its
+            # first one) are recomputed, so drop them.
+            _truncate_metrics(metrics_path, trainer.iteration)
+            _truncate_reasons(out / REASONS, trainer.iteration)
+        (out / "config.toml").write_text(dump_run_config(args, env_config, llm, randomization))
+        llm_state = dataclasses.asdict(llm) if llm is not None and args.norm == "llm" else None
+        _iterate(trainer, out, {"llm": llm_state, "randomization": rand_state}, callbacks, own_norm)
+    finally:
+        if isinstance(env, BatchedPhysicsEnv):
+            env.close()  # its worker processes
+    plot_curves(out, env_config)
+    return out
+
+
+def _iterate(trainer: Trainer, out: Path, saved_with: dict, callbacks: Sequence[TrainingCallback],
+             own_norm: bool) -> None:
+    """Train to the end, appending metrics and rationales, checkpointing (with ``saved_with``)."""
+    args = trainer.args
+    ckpt, metrics_path = out / CHECKPOINT, out / METRICS
     callbacks = [*([] if args.quiet else [ProgressBar()]), *callbacks]
     for cb in callbacks:
         cb.on_start(trainer, out)
@@ -168,7 +231,7 @@ def train(args: Args, env_config: WorldConfig, *, llm: LLMConfig | None = None, 
                 _log_rationale(out / REASONS, trainer.iteration, trainer.norm)
                 last = trainer.iteration == trainer.num_iterations
                 if last or trainer.iteration % args.checkpoint_every == 0:
-                    checkpoint.save({**trainer.state_dict(), "llm": llm_state}, ckpt)
+                    checkpoint.save({**trainer.state_dict(), **saved_with}, ckpt)
                 for cb in callbacks:
                     cb.on_iteration(trainer, metrics)
     finally:
@@ -176,8 +239,6 @@ def train(args: Args, env_config: WorldConfig, *, llm: LLMConfig | None = None, 
             cb.on_end(trainer)
         if own_norm:
             trainer.norm.close()  # e.g. the LLM server this run started
-    plot_curves(out, env_config)
-    return out
 
 
 def train_job(config: str | Path, argv: list[str], callbacks: Sequence[TrainingCallback] = ()) -> Path:
@@ -186,7 +247,8 @@ def train_job(config: str | Path, argv: list[str], callbacks: Sequence[TrainingC
     from irmarl.training.run_config import load_run_config
 
     cfg = load_run_config(config, argv)
-    return train(cfg.args, cfg.env, llm=cfg.llm, resume=run_dir(cfg.args).exists(), callbacks=callbacks)
+    return train(cfg.args, cfg.env, llm=cfg.llm, randomization=cfg.randomization,
+                 resume=run_dir(cfg.args).exists(), callbacks=callbacks)
 
 
 def plot_curves(out: Path, env_config: WorldConfig) -> Path:
