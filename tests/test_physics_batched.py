@@ -32,3 +32,37 @@ def test_threads_match_sequential_and_grid():
     run(two, actions)
     assert np.array_equal(two.world_cells(), two.state.robot_cells)
     two.close()
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, np.ndarray):
+        return a.dtype == b.dtype and np.array_equal(a, b)
+    return a == b
+
+
+def test_randomized_worlds_do_not_depend_on_the_split_and_resume_exactly():
+    from irmarl.physics.randomize import RandomizationConfig
+
+    cfg = SnowdriftConfig(num_robots=2, num_piles=2, height=4, width=4, max_steps=3)
+    rand = RandomizationConfig(latency_max=20)
+    actions = np.random.default_rng(0).integers(0, 5, (7, 3, 2))  # crosses two auto-resets
+    one = BatchedPhysicsEnv(cfg, 3, seed=5, workers=1, randomization=rand)
+    two = BatchedPhysicsEnv(cfg, 3, seed=5, workers=2, randomization=rand)
+    for a in actions[:4]:
+        one.step(a)
+        two.step(a)
+    saved = one.state_dict()
+    assert _same(saved, two.state_dict())  # the same draws whichever process simulates a world
+    draws = [w["randomization"]["params"]["wheel_radius"] for w in saved["worlds"]]
+    assert not np.array_equal(draws[0], draws[1])  # each world its own stream
+    two.close()
+    resumed = BatchedPhysicsEnv(cfg, 3, seed=99, workers=2, randomization=rand)  # seed: all comes from the state
+    resumed.load_state_dict(saved)
+    for a in actions[4:]:
+        np.testing.assert_array_equal(one.step(a).obs, resumed.step(a).obs)
+    assert _same(one.state_dict(), resumed.state_dict())
+    resumed.close()

@@ -144,3 +144,33 @@ def test_staghunt_world_runs_a_step() -> None:
     world.reset(robots, items)
     np.testing.assert_array_equal(world.drive(robots + [[1, 0], [0, -1], [-1, 0], [0, -1]]),
                                   [[1, 0], [0, 3], [3, 0], [4, 3]])
+
+
+@pytest.mark.parametrize("randomized", [False, True])
+def test_a_restored_world_continues_bit_for_bit(randomized: bool) -> None:
+    """state_dict -> a fresh world -> the same future, even mid-motion (robots still moving at the
+    end of a short period, older wheel commands still queued behind the latency)."""
+    from irmarl.physics.randomize import RandomizationConfig
+
+    short = CONFIG.replace(control_period=3 * TICK)
+    rand = RandomizationConfig(latency_min=12, latency_max=25) if randomized else None
+    plan = [np.array([[1, 2], [3, 2]]), np.array([[2, 2], [2, 1]]), np.array([[2, 1], [2, 0]])]
+    first = PhysicsWorld(short, ["pile", "pile"], rand)
+    first.reset(np.array([[1, 1], [3, 3]]), ITEMS, np.array([0.3, -2.0]), rng=np.random.default_rng(3))
+    first.drive(plan[0])
+    first.hide_item(1)
+    assert np.abs(first.wheel_speeds()).max() > 0.5  # mid-motion
+    state = first.state_dict()
+    second = PhysicsWorld(short, ["pile", "pile"], rand)
+    second.reset(np.array([[0, 0], [2, 2]]), ITEMS[::-1], rng=np.random.default_rng(9))  # another episode
+    second.load_state_dict(state)
+    assert second.model.geom_rgba[second._item_geoms[1], 3].max() == 0.0  # still hidden
+    assert second.model.geom_rgba[second._item_geoms[0], 3].min() > 0.0
+    for targets in plan[1:]:
+        np.testing.assert_array_equal(first.drive(targets), second.drive(targets))
+        np.testing.assert_array_equal(first.data.qpos, second.data.qpos)
+        np.testing.assert_array_equal(first.data.qvel, second.data.qvel)
+    if randomized:
+        assert first.params.as_dict() == second.params.as_dict()
+        with pytest.raises(ValueError, match="randomization"):  # a nominal world cannot take it
+            PhysicsWorld(short, ["pile", "pile"]).load_state_dict(state)
