@@ -55,3 +55,14 @@ def test_worker_and_trainer_benchmarks_run():
     rates = bench_physics_workers(num_envs=2, n_steps=1, repeats=1)
     assert set(rates) == {1, 2} and all(math.isfinite(r) for r in rates.values())  # 1 and 2 worker processes
     assert math.isfinite(bench_trainer(iterations=1))
+
+
+def test_physics_training_bench_prints_what_it_measured():
+    result = bench.bench_physics_training(iterations=1, num_envs=2, num_steps=4, repeats=1)
+    config = SnowdriftConfig()
+    assert result.mj_steps_per_grid_step == config.control_ticks * config.control_substeps
+    rates = (result.bare_steps_per_s, result.env_steps_per_s, result.trainer_steps_per_s)
+    assert all(math.isfinite(r) and r > 0 for r in rates)
+    text = bench.physics_training_table(result)
+    for rate in rates:  # each measured rate is printed, with its simulated-time factor and share of bare
+        assert f"| {rate:.1f} | {rate * 2.4:.0f}x | {rate / result.bare_steps_per_s:.2f} |" in text

@@ -169,9 +169,10 @@ class PhysicsResults:
 
 
 def bench_physics(num_robots: int = 4, n_steps: int = 20, repeats: int = 5, seed: int = 0,
-                  **config) -> PhysicsResults:
+                  clock: Callable[[], float] = time.perf_counter, **config) -> PhysicsResults:
     """Time ``n_steps`` random grid steps of the SSG physics env against bare ``mj_step`` calls
-    (``config`` overrides fields of :func:`scene_fields`).
+    (``config`` overrides fields of :func:`scene_fields`; ``clock``: wall time by default,
+    ``time.process_time`` for CPU seconds of this process, i.e. per core).
 
     A first (warm-up) run records the control input of every ``mj_step`` call and the
     integration state at every episode start; each round then runs the env from the
@@ -195,32 +196,32 @@ def bench_physics(num_robots: int = 4, n_steps: int = 20, repeats: int = 5, seed
     real_drive = world.drive
 
     def timed_drive(targets: np.ndarray) -> np.ndarray:
-        start = time.perf_counter()
+        start = clock()
         cells = real_drive(targets)
-        drive_seconds[0] += time.perf_counter() - start
+        drive_seconds[0] += clock() - start
         return cells
 
     def run_env(on_reset: Callable[[], None] = lambda: None) -> float:
         env.reset(seed=seed)
         on_reset()
         drive_seconds[0] = 0.0
-        start = time.perf_counter()
+        start = clock()
         for row in actions:
             env.step(dict(zip(agents, row)))
             if not env.agents:
                 env.reset()
                 on_reset()
-        return time.perf_counter() - start
+        return clock() - start
 
     def run_bare() -> float:
         ctrl = data.ctrl
-        start = time.perf_counter()
+        start = clock()
         for start_state, controls in segments:
             mujoco.mj_setState(model, data, start_state, state_kind)
             for tick_ctrl in controls:
                 ctrl[:] = tick_ctrl
                 mujoco.mj_step(model, data, nstep=nstep)
-        return time.perf_counter() - start
+        return clock() - start
 
     real_step = mujoco.mj_step
 
@@ -341,6 +342,74 @@ def bench_trainer(iterations: int = 3) -> float:
     return iterations * trainer.batch_size / (time.perf_counter() - start)
 
 
+@dataclass
+class PhysicsTrainingResults:
+    """Grid steps per second of one core (CPU seconds of one process) on the Figure 2 world."""
+
+    mj_steps_per_grid_step: float
+    control_period: float
+    bare_steps_per_s: float
+    """Bare ``mj_step`` replaying the env's controls: the physical limit of one core."""
+    env_steps_per_s: float
+    """BatchedPhysicsEnv (one worker: the worlds in this process), random actions."""
+    trainer_steps_per_s: float
+    """The IR-PPO trainer on that env: rollout (policy, physics, rewards) and PPO update."""
+    worlds: int
+    rollout_steps: int
+
+
+def bench_physics_training(iterations: int = 2, num_envs: int = 8, num_steps: int = 50,
+                           repeats: int = 3) -> PhysicsTrainingResults:
+    """Physics training throughput per core against bare ``mj_step`` for the same simulated time.
+
+    The Figure 2 config (``train/ssg_irppo.toml``) with ``backend = "physics"`` and
+    ``physics_workers = 1`` (so all of it runs in this process, on one core), ``num_envs`` worlds x
+    ``num_steps`` steps per iteration; each of ``repeats`` rounds times the bare replay
+    (:func:`bench_physics`), ``num_steps`` env steps and ``iterations`` trainer iterations in
+    CPU seconds, and each figure is the median over rounds.
+    """
+    from irmarl.envs.batched_physics import BatchedPhysicsEnv
+    from irmarl.resources import train_config
+    from irmarl.training.ippo import Trainer
+    from irmarl.training.run_config import load_run_config
+    from irmarl.training.runs import make_env
+
+    cfg = load_run_config(train_config("ssg_irppo"), [
+        "--quiet", "true", "--backend", "physics", "--physics_workers", "1", "--num_envs", str(num_envs),
+        "--num_steps", str(num_steps)])
+    args, config = cfg.args, cfg.env
+    trainer = Trainer(args, config, env=make_env(args, config))
+    env = BatchedPhysicsEnv(config, num_envs, seed=1, workers=1)
+    rng = np.random.default_rng(0)
+    bare, stepped, trained, substeps = [], [], [], 0.0
+    for _ in range(repeats):
+        physics = bench_physics(config.num_robots, n_steps=max(2, num_steps // 5), repeats=1,
+                                clock=time.process_time, height=config.height, width=config.width,
+                                num_piles=config.num_piles)
+        bare.append(1.0 / physics.bare_s_per_step)
+        substeps = physics.substeps_per_step
+        actions = rng.integers(0, NUM_ACTIONS, (num_steps, num_envs, config.num_robots))
+        start = time.process_time()
+        for a in actions:
+            env.step(a)
+        stepped.append(num_steps * num_envs / (time.process_time() - start))
+        start = time.process_time()
+        for _ in range(iterations):
+            trainer.iterate()
+        trained.append(iterations * trainer.batch_size / (time.process_time() - start))
+    return PhysicsTrainingResults(substeps, config.control_period, statistics.median(bare),
+                                  statistics.median(stepped), statistics.median(trained), num_envs, num_steps)
+
+
+def physics_training_table(r: PhysicsTrainingResults) -> str:
+    rows = []
+    for name, rate in (("bare `mj_step` (the physical limit)", r.bare_steps_per_s),
+                       ("`BatchedPhysicsEnv`, random actions", r.env_steps_per_s),
+                       ("IR-PPO trainer on `BatchedPhysicsEnv`", r.trainer_steps_per_s)):
+        rows.append([name, f"{rate:.1f}", f"{rate * r.control_period:.0f}x", f"{rate / r.bare_steps_per_s:.2f}"])
+    return markdown_table(["per core (CPU s)", "env steps/s", "simulated / CPU time", "vs bare"], rows)
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="short runs (< 1 minute)")
@@ -372,6 +441,13 @@ def main(argv: Sequence[str] | None = None) -> None:
     rate = bench_trainer(1 if args.quick else 3)
     print(f"### Trainer end to end (train/ssg_irppo.toml: 64 worlds x 50 steps, 4 robots)\n\n"
           f"{rate:,.0f} environment steps/s ({4 * rate:,.0f} agent-steps/s), one torch thread.\n")
+    training = bench_physics_training(**(dict(iterations=1, num_envs=2, num_steps=10, repeats=1) if args.quick
+                                         else dict(iterations=1, num_envs=8, num_steps=50, repeats=3)))
+    print(f"### Training on the physics backend (train/ssg_irppo.toml, backend physics, {training.worlds} worlds x "
+          f"{training.rollout_steps} steps, one worker)\n\n{physics_training_table(training)}\n\n"
+          f"{training.mj_steps_per_grid_step:.0f} `mj_step`s per grid step ({training.control_period} s of control "
+          f"at {SnowdriftConfig().physics_timestep * 1e3:g} ms): one core simulates at most "
+          f"{training.bare_steps_per_s:.1f} grid steps/s.\n")
     print(f"_{'quick' if args.quick else 'full'} run, {time.perf_counter() - started:.0f} s; grid rates are "
           f"medians of {grid_kw['repeats']} interleaved rounds of ~{grid_kw['target_seconds']} s, physics "
           f"times medians of {physics_kw['repeats']} back-to-back env/bare rounds of "
