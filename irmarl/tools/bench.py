@@ -15,6 +15,10 @@ so every table also gives ratios against a baseline measured in the same run:
   from the very same states. ``env / bare`` is the wrapper's overhead (``drive / bare``
   the world's alone); the replay is checked to reproduce the env's trajectory bit for
   bit, so both do the same solver work.
+* physics training: the trainer on ``BatchedPhysicsEnv`` (Figure 2 config, one worker),
+  the env alone and the bare replay, in CPU seconds of one process (per core). The bare
+  replay's rate is the physical limit: ``control_period / physics_timestep`` ``mj_step``
+  calls per grid step at the bare cost of each.
 """
 
 from __future__ import annotations
