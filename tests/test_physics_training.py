@@ -246,3 +246,21 @@ def test_to_tensors_keeps_numpy_state_exact():
     back = to_arrays(tensors)
     assert back["a"].dtype == np.int64 and back["b"][1].dtype == bool and back["rng"] == state["rng"]
     np.testing.assert_array_equal(back["a"], state["a"])
+
+
+def test_a_checkpoint_from_before_the_env_state_still_resumes(tmp_path):
+    """Format-2 checkpoints written before the envs saved their own state (the grid's layout
+    stream and four state arrays at the top level) load into today's trainer."""
+    cfg = load_run_config(train_config("ssg_irppo"), [*TINY, "--total_steps", "64"])
+    trainer = Trainer(cfg.args, cfg.env)
+    trainer.iterate()
+    state = trainer.state_dict()
+    env = state.pop("env")
+    state["env_rng"] = env["rng"]
+    state["game_state"] = {k: env["game_state"][k] for k in ("robot_cells", "item_cells", "item_alive", "steps")}
+    checkpoint.save(state, tmp_path / "old.pt")
+    a = trainer.iterate()
+    resumed = Trainer(cfg.args, cfg.env)
+    resumed.load_state_dict(checkpoint.load(tmp_path / "old.pt"))
+    b = resumed.iterate()
+    assert all(a[k] == b[k] or (math.isnan(a[k]) and math.isnan(b[k])) for k in a if k != "sps")
