@@ -10,7 +10,7 @@ threads cannot use both cores; processes can. Only the target and reached
 cells (a few hundred bytes) cross the pipes each step, never an MjData.
 
 With a :class:`~irmarl.physics.randomize.RandomizationConfig` every world draws its
-robots from its own stream (:func:`world_randomization_rng`), so a run does not depend
+robots from its own stream (:func:`irmarl.games.seeding.world_randomization_rng`), so a run does not depend
 on how the worlds are split over workers. :meth:`BatchedPhysicsEnv.state_dict` holds
 everything a bit-identical continuation needs (for checkpoints and resume).
 """
@@ -30,12 +30,6 @@ from irmarl.physics.world import PhysicsError, PhysicsWorld
 from irmarl.validation import check_int
 
 
-def world_randomization_rng(seed: int, world: int) -> np.random.Generator:
-    """World ``world``'s randomization stream in a batched env seeded with ``seed`` (its own,
-    next to the seed contract's layout and heading streams, so the worker split cannot matter)."""
-    return np.random.default_rng([seed, 2, world])
-
-
 class _Slice:
     """Worlds ``index`` of the batch, simulated in this process."""
 
@@ -43,7 +37,7 @@ class _Slice:
                  randomization: RandomizationConfig | None):
         self.index = index
         self.worlds = [PhysicsWorld(config, item_kinds, randomization) for _ in index]
-        self.rand_rngs = [world_randomization_rng(seed, int(b)) for b in index]
+        self.rand_rngs = [seeding.world_randomization_rng(seed, int(b)) for b in index]
 
     def handle(self, command: str, payload):
         if command == "drive":  # payload: targets of this slice, (len, N, 2)

@@ -43,6 +43,12 @@ def randomization_rng(seed: int | None) -> np.random.Generator:
     return np.random.default_rng(None if seed is None else [seed, 2])
 
 
+def world_randomization_rng(seed: int, world: int) -> np.random.Generator:
+    """World ``world``'s randomization stream in a batched physics env seeded with ``seed``: one per
+    world, so a run does not depend on how its worlds are split over worker processes."""
+    return np.random.default_rng([seed, 2, world])
+
+
 def initial_headings(rng: np.random.Generator, num_robots: int) -> np.ndarray:
     """One heading per robot, uniform in [-pi, pi) (yaw 0 faces east)."""
     return rng.uniform(-np.pi, np.pi, num_robots)
