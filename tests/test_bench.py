@@ -49,12 +49,30 @@ def test_physics_bench_replays_the_env_exactly() -> None:
     assert "yes" in bench.physics_table([result])
 
 
-def test_worker_and_trainer_benchmarks_run():
-    from irmarl.tools.bench import bench_physics_workers, bench_trainer
+def test_worker_benchmark_runs():
+    from irmarl.tools.bench import bench_physics_workers
 
     rates = bench_physics_workers(num_envs=2, n_steps=1, repeats=1)
     assert set(rates) == {1, 2} and all(math.isfinite(r) for r in rates.values())  # 1 and 2 worker processes
-    assert math.isfinite(bench_trainer(iterations=1))
+
+
+def test_trainer_benchmark_runs_the_baseline_commit_beside_this_code():
+    """Both trainers run (this tree, and the pre-speed-up commit extracted from git in its own process);
+    the table prints what was measured. Speeds are not asserted: the benchmark measures them."""
+    from irmarl.tools import bench_trainer as tb
+
+    result = tb.bench_trainer(rounds=1, iterations=1)
+    assert result.baseline_ref == tb.BASELINE_REF
+    assert result.current_env_steps_per_s > 0 and result.baseline_env_steps_per_s > 0
+    table = tb.report(result, sb3=1234.0)
+    assert f"{result.current_env_steps_per_s:,.0f}" in table and f"{result.baseline_env_steps_per_s:,.0f}" in table
+    assert "| 1,234 |" in table and f"{result.speedup:.2f}x" in table
+
+
+def test_sb3_benchmark_trains_on_the_same_env():
+    from irmarl.tools import bench_trainer as tb
+
+    assert tb.bench_sb3(iterations=1) > 0
 
 
 def test_physics_training_bench_prints_what_it_measured():

@@ -330,20 +330,10 @@ def bench_physics_workers(num_envs: int = 4, n_steps: int = 5, repeats: int = 3)
     return {w: n_steps * num_envs / float(np.median(t)) for w, t in times.items()}
 
 
-def bench_trainer(iterations: int = 3) -> float:
-    """End-to-end IR-PPO environment steps/s (rollout + update) with the Figure 2 config."""
-    from irmarl.training.ippo import Trainer
-    from irmarl.resources import train_config
-    from irmarl.training.run_config import load_run_config
+def _installed(*modules: str) -> bool:
+    import importlib.util
 
-    cfg = load_run_config(train_config("ssg_irppo"), ["--quiet", "true"])
-    args, env = cfg.args, cfg.env
-    trainer = Trainer(args, env)
-    trainer.iterate()  # warm-up
-    start = time.perf_counter()
-    for _ in range(iterations):
-        trainer.iterate()
-    return iterations * trainer.batch_size / (time.perf_counter() - start)
+    return all(importlib.util.find_spec(m) is not None for m in modules)
 
 
 @dataclass
@@ -442,9 +432,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     print("### Physics worlds in parallel (BatchedPhysicsEnv, 4 worlds of SSG, N = 4)\n")
     print(markdown_table(["worker processes", "grid steps/s", "speed-up"],
                          [[str(w), f"{r:.1f}", f"{r / workers[1]:.2f}x"] for w, r in workers.items()]) + "\n")
-    rate = bench_trainer(1 if args.quick else 3)
-    print(f"### Trainer end to end (train/ssg_irppo.toml: 64 worlds x 50 steps, 4 robots)\n\n"
-          f"{rate:,.0f} environment steps/s ({4 * rate:,.0f} agent-steps/s), one torch thread.\n")
+    from irmarl.tools import bench_trainer as trainer_bench
+
+    ab = trainer_bench.bench_trainer(rounds=2 if args.quick else 6, iterations=1 if args.quick else 4)
+    sb3 = trainer_bench.bench_sb3(1 if args.quick else 3) if _installed("stable_baselines3", "supersuit") else None
+    print(f"### Trainer end to end (train/ssg_irppo.toml: 64 worlds x 50 steps, 4 robots; CPU time, one core)\n\n"
+          f"{trainer_bench.report(ab, sb3)}\n")
     training = bench_physics_training(**(dict(iterations=1, num_envs=2, num_steps=10, repeats=1) if args.quick
                                          else dict(iterations=1, num_envs=8, num_steps=50, repeats=3)))
     print(f"### Training on the physics backend (train/ssg_irppo.toml, backend physics, {training.worlds} worlds x "
