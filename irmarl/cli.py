@@ -91,9 +91,11 @@ def _reproduce(argv: list[str]) -> int:
     parser.add_argument("--total_steps", type=int, default=None, help="environment steps per run")
     parser.add_argument("--quick", action="store_true", help="a quick look: 2 seeds, a fifth of the budget, "
                         "the figure labelled as reduced")
+    parser.add_argument("--source", default=None, help="finetune: the grid-trained runs (<source>/seed<k>/"
+                        "checkpoint.pt; default runs/controls/reputation)")
     a = parser.parse_args(argv)
     try:
-        summary = reproduce.reproduce(a.experiment, a.out, a.seeds, a.total_steps, a.workers, a.quick)
+        summary = reproduce.reproduce(a.experiment, a.out, a.seeds, a.total_steps, a.workers, a.quick, a.source)
     except reproduce.Failed as err:
         print(f"irmarl reproduce: {err}", file=sys.stderr)
         return 1

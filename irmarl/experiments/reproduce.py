@@ -10,6 +10,7 @@
 ``irmarl reproduce ssh_dilemma``  IPPO, willis and IR-PPO on a stag hunt that is a real dilemma
 ``irmarl reproduce phase``        final cooperation of IPPO and IR-PPO over c/b (picks the payoffs)
 ``irmarl reproduce scale``        IPPO vs IR-PPO as the team grows (N = 4 ... 32)
+``irmarl reproduce finetune``     grid-trained IR-PPO policies fine-tuned on strongly randomized physics
 
 Every run is a run directory under ``<out>/<arm>/seed<k>/``; rerunning a command
 skips finished runs and resumes unfinished ones, then redraws the figure and the
@@ -401,6 +402,66 @@ def _still_changing(runs: list[Path]) -> dict[str, float]:
     return {"mean": mean, "std": std, "per_seed": moves}
 
 
+# The README's "strong" domain randomization (irmarl.physics.randomize): up to 200 ms of latency.
+STRONG_RANDOMIZATION = {"friction": 0.6, "mass": 0.3, "inertia": 0.4, "wheel_radius": 0.05, "wheel_separation": 0.05,
+                        "motor_gain": 0.6, "velocity_limit": 0.2, "latency_max": 40, "pose_noise_xy": 0.01,
+                        "pose_noise_yaw": 0.05}
+FINETUNE_ROLLOUT = ["--num_envs", "16", "--num_steps", "50", "--num_minibatches", "4", "--learning_rate", "2.5e-4",
+                    "--anneal_lr", "false", "--physics_workers", "2"]
+
+
+def finetune(out: Path, budget: Budget, source: str = "runs/controls/reputation", episodes: int = 10) -> dict:
+    """Fine-tune grid-trained IR-PPO checkpoints (``source``/seed<k>/checkpoint.pt, the Figure 2 config)
+    on the physics backend under the strong randomization, then evaluate the grid-trained and the
+    fine-tuned policy on the same randomized (and nominal) episodes.
+
+    Physics trains at ~45 environment steps/s per core, so the budget is small and the rollout is
+    16 worlds x 50 steps with a constant, lower learning rate (a fine-tune, not a fresh run)."""
+    from irmarl.physics.randomize import RandomizationConfig
+    from irmarl.training.evaluate import TrainedPolicy, evaluate
+
+    start = time.perf_counter()
+    strong = [tok for k, v in STRONG_RANDOMIZATION.items() for tok in (f"--randomization.{k}", str(v))]
+    groups, arms = {}, []
+    for seed in range(1, budget.seeds + 1):
+        ckpt = Path(source) / f"seed{seed}" / "checkpoint.pt"
+        if not ckpt.is_file():
+            raise Failed(f"finetune: no grid-trained checkpoint {ckpt} (run `irmarl reproduce controls` first, "
+                         f"or pass --source)")
+        arm = Arm(f"fine-tuned seed {seed}", "ssg_irppo", ["--backend", "physics", "--init_checkpoint", str(ckpt),
+                                                          *FINETUNE_ROLLOUT, *strong])
+        arms.append(arm)
+        per_seed = dataclasses.replace(budget, seeds=1)
+        argv = ["--runs_dir", str(out), "--name", arm.slug, *arm.overrides, *per_seed.argv(seed)]
+        jobs = [Job(arm.label, seed, str(train_config(arm.config)), argv)]
+        results = run_jobs(jobs, workers=1, title="finetune")  # each run uses both cores (2 physics workers)
+        if not results[0].ok:
+            raise Failed(f"finetune: {arm.label} failed ({results[0].error}); rerun to resume")
+        groups[arm.label] = results[0].run_dir
+    randomization = RandomizationConfig(**STRONG_RANDOMIZATION)
+    rows = {}
+    for seed, (label, run) in enumerate(groups.items(), start=1):
+        grid_policy = TrainedPolicy.load(Path(source) / f"seed{seed}" / "checkpoint.pt")
+        tuned = TrainedPolicy.load(run / "checkpoint.pt")
+        rows[seed] = {}
+        for name, policy in (("grid-trained", grid_policy), ("fine-tuned", tuned)):
+            rows[seed][name] = {
+                "strong": evaluate(policy, policy.env_config, policy.args, "physics", episodes, seed,
+                                   randomization=randomization),
+                "nominal": evaluate(policy, policy.env_config, policy.args, "physics", episodes, seed)}
+    keys = ("return", "taken_fraction", "move_miss_rate", "tracking_error_mean", "tracking_error_p95")
+    table = {f"{name}, {world}": {k: {"per_seed": [rows[s][name][world][k] for s in rows],
+                                      "mean": float(np.mean([rows[s][name][world][k] for s in rows])),
+                                      "std": float(np.std([rows[s][name][world][k] for s in rows]))} for k in keys}
+             for name in ("grid-trained", "fine-tuned") for world in ("strong", "nominal")}
+    plot_curves({"fine-tuned on strong randomization": list(groups.values())}, out / "finetune.png",
+                f"Fine-tuning grid-trained IR-PPO on randomized physics ({budget.describe(arms[0])})", smooth=3)
+    summary = {"source": source, "randomization": STRONG_RANDOMIZATION, "rollout": FINETUNE_ROLLOUT,
+               "episodes_per_evaluation": episodes, "table": table, "per_seed": rows,
+               "budget": dataclasses.asdict(budget), "wall_time_s": time.perf_counter() - start}
+    return _write(out, "finetune", summary)
+
+
 EXPERIMENTS: dict[str, tuple[Callable, int, int | None]] = {
     # name: (function, default seeds, default steps per run (None: the config's))
     "fig2": (fig2, 5, None),
@@ -412,11 +473,12 @@ EXPERIMENTS: dict[str, tuple[Callable, int, int | None]] = {
     "ssh_dilemma": (ssh_dilemma, 5, 2_000_000),
     "phase": (phase, 3, 1_000_000),
     "scale": (scale, 3, 1_000_000),
+    "finetune": (finetune, 3, 24_000),
 }
 
 
 def reproduce(name: str, out: str | None = None, seeds: int | None = None, total_steps: int | None = None,
-              workers: int = 2, quick: bool = False) -> dict:
+              workers: int = 2, quick: bool = False, source: str | None = None) -> dict:
     """Run experiment ``name`` (see :data:`EXPERIMENTS`) into ``out`` (default ``runs/<name>``)."""
     fn, default_seeds, default_steps = EXPERIMENTS[name]
     steps = total_steps if total_steps is not None else default_steps
@@ -427,6 +489,8 @@ def reproduce(name: str, out: str | None = None, seeds: int | None = None, total
     out_dir = Path(out or f"runs/{name}{'-quick' if quick else ''}")
     out_dir.mkdir(parents=True, exist_ok=True)
     budget = Budget(seeds or default_seeds, steps, workers, quick)
+    if name == "finetune":
+        return finetune(out_dir, budget, **({"source": source} if source else {}))
     if name == "controls":  # the rows at the other ratios use a third of the seeds' budget
         return controls(out_dir, budget, dataclasses.replace(budget, seeds=min(budget.seeds, 3),
                                                              total_steps=max(200_000, (steps or 3_000_000) // 3)))

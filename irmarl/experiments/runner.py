@@ -136,72 +136,88 @@ class Display:
         self.stream.flush()
 
 
+class _Scheduler:
+    """Starts jobs while fewer than ``workers`` run, passes their messages to the display, notices the dead."""
+
+    def __init__(self, jobs: list[Job], workers: int, title: str, display: Display):
+        self.jobs, self.workers, self.title, self.display = jobs, workers, title, display
+        self.status = _Status(total_steps=sum(j.total_steps() for j in jobs))
+        self.ctx = mp.get_context("spawn")
+        self.channel = self.ctx.Queue()
+        self.pending = list(range(len(jobs)))
+        self.running: dict[int, tuple[mp.Process, float]] = {}
+        self.results: dict[int, JobResult] = {}
+
+    def handle(self, message) -> None:
+        from irmarl.experiments.analysis import final_value
+
+        kind, index = message[0], message[1]
+        if kind == "start":
+            self.status.steps[index] = message[2]
+            self.status.steps_at_start += message[2]
+        elif kind == "progress":
+            self.status.steps[index] = message[2]
+            self.status.last_return[self.jobs[index].label] = message[3]
+        elif kind == "done":
+            process, started = self.running.pop(index)
+            process.join()
+            job, out = self.jobs[index], Path(message[2])
+            result = JobResult(job, out, True, wall_time_s=time.perf_counter() - started, final_return=final_value(out))
+            self.results[index] = result
+            self.status.steps[index] = job.total_steps()
+            self.display.event(f"[{self.title}] done {job.label} seed {job.seed}: final return "
+                               f"{result.final_return:.3f}, {_fmt_duration(result.wall_time_s)}")
+
+    def _drain(self, timeout: float) -> None:
+        try:
+            self.handle(self.channel.get(timeout=timeout))
+            while True:
+                self.handle(self.channel.get_nowait())
+        except queue.Empty:
+            pass
+
+    def _reap(self) -> None:
+        for index, (process, started) in list(self.running.items()):
+            if process.is_alive():
+                continue
+            self._drain(0.2)  # its last messages may still be in flight
+            if index in self.results:
+                continue
+            self.running.pop(index)
+            job = self.jobs[index]
+            error = f"worker exited with code {process.exitcode}"
+            self.results[index] = JobResult(job, None, False, error, time.perf_counter() - started)
+            self.display.event(f"[{self.title}] FAILED {job.label} seed {job.seed}: {error} "
+                               f"(rerun the command to resume it)")
+
+    def run(self) -> list[JobResult]:
+        self.display.event(f"[{self.title}] {len(self.jobs)} runs, {self.status.total_steps / 1e6:.1f}M environment "
+                           f"steps, {self.workers} at a time")
+        try:
+            while self.pending or self.running:
+                while self.pending and len(self.running) < self.workers:
+                    index = self.pending.pop(0)
+                    # Not a daemon: a physics run starts worker processes of its own.
+                    process = self.ctx.Process(target=_work, args=(index, self.jobs[index], self.channel))
+                    process.start()
+                    self.running[index] = (process, time.perf_counter())
+                self._drain(0.5)
+                self._reap()
+                self.display.update(self.status, len(self.results), len(self.jobs))
+        finally:  # interrupted (Ctrl-C, an error here): no worker outlives the parent
+            for process, _ in self.running.values():
+                process.terminate()
+                process.join(timeout=10)
+        self.display.update(self.status, len(self.results), len(self.jobs), force=True)
+        if self.display.tty:
+            self.display.stream.write("\n")
+        ok = sum(r.ok for r in self.results.values())
+        self.display.event(f"[{self.title}] {ok}/{len(self.jobs)} runs ok in "
+                           f"{_fmt_duration(time.perf_counter() - self.status.started)}")
+        return [self.results[i] for i in range(len(self.jobs))]
+
+
 def run_jobs(jobs: list[Job], workers: int = 2, title: str = "train", stream: TextIO | None = None,
              interval: float = 30.0) -> list[JobResult]:
     """Train every job (``workers`` processes at a time); results in the order of ``jobs``."""
-    from irmarl.experiments.analysis import final_value
-
-    display = Display(title, stream, interval)
-    status = _Status(total_steps=sum(j.total_steps() for j in jobs))
-    ctx = mp.get_context("spawn")
-    channel = ctx.Queue()
-    pending = list(range(len(jobs)))
-    running: dict[int, tuple[mp.Process, float]] = {}
-    results: dict[int, JobResult] = {}
-    display.event(f"[{title}] {len(jobs)} runs, {status.total_steps / 1e6:.1f}M environment steps, "
-                  f"{workers} at a time")
-
-    def handle(message) -> None:
-        kind, index = message[0], message[1]
-        if kind == "start":
-            status.steps[index] = message[2]
-            status.steps_at_start += message[2]
-        elif kind == "progress":
-            status.steps[index] = message[2]
-            status.last_return[jobs[index].label] = message[3]
-        elif kind == "done":
-            process, started = running.pop(index)
-            process.join()
-            out = Path(message[2])
-            final = final_value(out)
-            results[index] = JobResult(jobs[index], out, True, wall_time_s=time.perf_counter() - started,
-                                       final_return=final)
-            status.steps[index] = jobs[index].total_steps()
-            display.event(f"[{title}] done {jobs[index].label} seed {jobs[index].seed}: final return "
-                          f"{final:.3f}, {_fmt_duration(results[index].wall_time_s)}")
-
-    while pending or running:
-        while pending and len(running) < workers:
-            index = pending.pop(0)
-            process = ctx.Process(target=_work, args=(index, jobs[index], channel), daemon=True)
-            process.start()
-            running[index] = (process, time.perf_counter())
-        try:
-            handle(channel.get(timeout=0.5))
-            while True:
-                handle(channel.get_nowait())
-        except queue.Empty:
-            pass
-        for index, (process, started) in list(running.items()):
-            if not process.is_alive() and index not in results:
-                try:  # its last messages may still be in flight
-                    while True:
-                        handle(channel.get(timeout=0.2))
-                except queue.Empty:
-                    pass
-                if index in results:
-                    continue
-                running.pop(index)
-                job = jobs[index]
-                results[index] = JobResult(job, None, False, f"worker exited with code {process.exitcode}",
-                                           time.perf_counter() - started)
-                display.event(f"[{title}] FAILED {job.label} seed {job.seed}: worker exited with code "
-                              f"{process.exitcode} (rerun the command to resume it)")
-        display.update(status, len(results), len(jobs))
-    display.update(status, len(results), len(jobs), force=True)
-    if display.tty:
-        display.stream.write("\n")
-    failed = [r for r in results.values() if not r.ok]
-    display.event(f"[{title}] {len(jobs) - len(failed)}/{len(jobs)} runs ok in "
-                  f"{_fmt_duration(time.perf_counter() - status.started)}")
-    return [results[i] for i in range(len(jobs))]
+    return _Scheduler(jobs, workers, title, Display(title, stream, interval)).run()
