@@ -168,3 +168,23 @@ def test_a_dead_worker_is_reported_and_the_rest_go_on(tmp_path):
     assert fine.ok and fine.run_dir == tmp_path / "fine" / "seed1"
     assert f"FAILED killed seed 1: worker exited with code {-signal.SIGKILL}" in stream.getvalue()
     assert "1/2 runs ok" in stream.getvalue()
+
+
+def test_dip_reads_a_decline_and_its_recovery(tmp_path):
+    import csv
+
+    from irmarl.experiments.analysis import dip
+
+    def write(values):
+        path = tmp_path / "metrics.csv"
+        with open(path, "w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(["iteration", "global_step", "return"])
+            writer.writerows([i + 1, 1000 * (i + 1), v] for i, v in enumerate(values))
+        return dip(tmp_path, scale=3.0)
+
+    shape = write([2.0] * 5 + [1.0] * 20 + [2.5] * 20 + [2.9] * 10)  # declines by 1.0, then climbs past the start
+    assert shape["dips"] and shape["depth"] == pytest.approx(1.0) and shape["minimum_step"] >= 10_000
+    assert shape["recovered_step"] == 29_000 and shape["step_90"] == 48_000  # trailing averages of 5
+    flat = write([2.6, 1.9] + [2.2] * 40 + [2.8] * 10)  # noise in the first iterations is not a dip
+    assert not flat["dips"] and flat["step_90"] > 40_000

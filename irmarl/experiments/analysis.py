@@ -38,15 +38,16 @@ def smoothed(values: np.ndarray, width: int = SMOOTH) -> np.ndarray:
 def dip(out: Path, scale: float, key: str = "return", threshold: float = 0.05) -> dict[str, float | bool]:
     """Does the (smoothed) curve first decline, how deep, and when does it recover?
 
-    ``start`` is the mean of the first ``SMOOTH`` iterations; the run *dips* when its smoothed
-    minimum falls more than ``threshold * scale`` below it (``scale``: the theoretical maximum).
-    ``recovered_step`` is the first step after the minimum where the smoothed curve is back at
-    ``start`` (NaN if never); ``step_90`` the first step at 90% of ``scale``.
+    ``start`` is the mean of the first ``SMOOTH`` iterations; the minimum is taken over the
+    moving average *after* them (so the first iterations' noise is not read as a dip), and the run
+    *dips* when that minimum falls more than ``threshold * scale`` below ``start`` (``scale``: the
+    theoretical maximum). ``recovered_step`` is the first step after the minimum where the smoothed
+    curve is back at ``start`` (NaN if never); ``step_90`` the first step at 90% of ``scale``.
     """
     steps, values = curve(out, key)
     s = smoothed(values)
     start = float(np.nanmean(values[:SMOOTH]))
-    low = int(np.argmin(s))
+    low = SMOOTH + int(np.argmin(s[SMOOTH:])) if len(s) > SMOOTH else int(np.argmin(s))
     depth = start - float(s[low])
     back = np.flatnonzero(s[low:] >= start)
     at_90 = np.flatnonzero(s >= 0.9 * scale)
