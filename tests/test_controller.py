@@ -105,3 +105,9 @@ def test_every_direction_from_every_heading(heading: float) -> None:
         assert peak_yaw_rate < 1.1 * C.MAX_ANGULAR_SPEED, (name, heading, peak_yaw_rate)
         turned = abs(controller.wrap_angle(world.poses()[0, 2] - heading))
         assert turned < 0.5 * np.pi + 0.5, (name, heading, turned)  # never a U-turn: it backs up instead
+
+
+def test_body_velocity_inverts_wheel_speeds():
+    v, w = np.array([0.2, -0.1, 0.0]), np.array([0.5, 1.0, -2.0])
+    back = controller.body_velocity(*controller.wheel_speeds(v, w))
+    assert np.allclose(back[0], v) and np.allclose(back[1], w)

@@ -26,6 +26,15 @@ def wheel_speeds(v: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return (v - half) / C.WHEEL_RADIUS, (v + half) / C.WHEEL_RADIUS
 
 
+def body_velocity(left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Body speeds (v [m/s], w [rad/s]) from wheel angular speeds; inverse of wheel_speeds (the
+    twist a TurtleBot3 reports in its odometry: the simulated robots and the bag recorder use it)."""
+    left, right = np.asarray(left), np.asarray(right)
+    v = 0.5 * C.WHEEL_RADIUS * (left + right)
+    w = C.WHEEL_RADIUS * (right - left) / C.WHEEL_SEPARATION
+    return v, w
+
+
 def saturate(v: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Scale (v, w) down by one common factor per robot so the command respects
     MAX_LINEAR_SPEED, MAX_ANGULAR_SPEED and MAX_WHEEL_SPEED; the common factor keeps
