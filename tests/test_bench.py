@@ -22,6 +22,16 @@ def test_grid_and_physics_agree_on_every_step(game) -> None:
     assert "identical episodes (cells, rewards, end): 100.0% (0 differ)" in report(result)
 
 
+def test_backends_agree_on_the_stag_hunt_dilemma(capsys) -> None:
+    """The variant's rules (one prey per robot, the lone-hunter penalty) run the same on both backends;
+    the CLI compares a training config's world."""
+    from irmarl.tools.agreement import main
+
+    main(["--config", "ssh_dilemma", "--episodes", "3"])
+    out = capsys.readouterr().out
+    assert "identical episodes (cells, rewards, end): 100.0% (0 differ)" in out and "first mismatch: none" in out
+
+
 def test_agreement_reports_a_forced_mismatch() -> None:
     # A control period far too short to cross a cell: the robots lag behind the grid.
     result = agreement("ssh", episodes=1, max_steps=3, control_period=0.2)

@@ -1,6 +1,7 @@
 """Do the grid and physics backends play the same game?
 
     python -m irmarl.tools.agreement --episodes 200 --game ssg
+    python -m irmarl.tools.agreement --episodes 200 --config ssh_dilemma   # a training config's world
 
 Each episode resets a grid env and a physics env (both from ``irmarl.make_env``)
 with the same seed, so they start from the same layout, and feeds both the same
@@ -199,8 +200,21 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--max-steps", type=int, default=None, help="episode step limit (default: the game's)")
+    parser.add_argument("--config", default=None, help="compare the world of this training config (a name in "
+                        "train/ or a path) instead of the game's defaults, e.g. ssh_dilemma")
     args = parser.parse_args(argv)
-    print(report(agreement(args.game, args.episodes, seed=args.seed, max_steps=args.max_steps)))
+    game, fields = args.game, {}
+    if args.config:
+        import dataclasses
+
+        from irmarl.resources import train_config
+        from irmarl.training.run_config import load_run_config
+
+        run = load_run_config(train_config(args.config))
+        game, fields = run.args.game, dataclasses.asdict(run.env)
+    if args.max_steps is not None:
+        fields["max_steps"] = args.max_steps
+    print(report(agreement(game, args.episodes, seed=args.seed, **fields)))
 
 
 if __name__ == "__main__":
