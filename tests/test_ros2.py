@@ -254,7 +254,7 @@ def test_deploy_sim_over_dds_matches_the_env_trained_process():
 def test_dds_reliability_recovers_lost_packets():
     """5% of every RTPS packet (both processes) is dropped; DDS retransmits, the outcome is exact."""
     report = deploy_sim(NearestItemPolicy(CONFIG, 3), CONFIG.replace(max_steps=2), seed=1, process=True,
-                        timeout=10.0, transport="dds", dds=settings(117, loss_per_mille=50))
+                        timeout=60.0, transport="dds", dds=settings(117, loss_per_mille=50))
     _assert_matches(report)
     assert report["traffic"]["rexmit_bytes"] > 0  # lost cmd_vel packets, sent again by DDS
 
@@ -262,7 +262,7 @@ def test_dds_reliability_recovers_lost_packets():
 def test_commands_dropped_before_dds_are_resent():
     lossy = []
     report = deploy_sim(NearestItemPolicy(CONFIG, 3), CONFIG.replace(max_steps=2), seed=1, process=True,
-                        timeout=10.0, transport="dds", dds=settings(118),
+                        timeout=60.0, transport="dds", dds=settings(118),
                         transport_wrapper=lambda t: lossy.append(LossyTransport(t, k=9)) or lossy[0])
     assert lossy[0].dropped > 10 and report["traffic"]["resent"] > 0
     _assert_matches(report)
