@@ -36,7 +36,12 @@ def test_tiny_sweep_through_the_cli_on_local_ray(tmp_path, capsys):
     blocker.write_text("not a directory")
     assert cli(["sweep", str(spec), "--num_cpus", "2"]) == 1  # one trial failed
     printed = capsys.readouterr().out
-    assert "3/4 trials ok" in printed and printed.count(" ok ") == 3 and printed.count(" failed ") == 1
+    table = [line.split() for line in printed.splitlines() if " seed " in line and not line.startswith("[")]
+    assert "3/4 trials ok" in printed and [row[3] for row in table].count("ok") == 3
+    assert [row[3] for row in table].count("failed") == 1
+    # the progress display of irmarl reproduce, fed by the Ray workers
+    assert "[tiny] 4 runs, 0.0M environment steps" in printed and "[tiny] 3/4 runs ok" in printed
+    assert "[tiny] done ssg_ippo seed 1: final return" in printed and "[tiny] FAILED ssg_irppo seed 2:" in printed
     summary = list(csv.DictReader(open(tmp_path / "runs" / "tiny" / "summary.csv")))
     assert [(r["config"], r["seed"], r["status"]) for r in summary] == [
         ("ssg_ippo", "1", "ok"), ("ssg_ippo", "2", "ok"), ("ssg_irppo", "1", "ok"), ("ssg_irppo", "2", "failed")]

@@ -54,7 +54,7 @@ class JobResult:
     final_return: float = math.nan
 
 
-class _Reporter:
+class Reporter:
     """The training callback a worker uses: one message per iteration to the parent."""
 
     def __init__(self, index: int, channel):
@@ -73,7 +73,7 @@ class _Reporter:
 def _work(index: int, job: Job, channel) -> None:
     from irmarl.training.runs import train_job
 
-    out = train_job(job.config, job.argv, callbacks=[_Reporter(index, channel)])
+    out = train_job(job.config, job.argv, callbacks=[Reporter(index, channel)])
     channel.put(("done", index, str(out)))
 
 
@@ -136,78 +136,50 @@ class Display:
         self.stream.flush()
 
 
-class _Scheduler:
-    """Starts jobs while fewer than ``workers`` run, passes their messages to the display, notices the dead."""
+class Progress:
+    """What the display shows of a set of jobs, fed by worker messages and job ends (local pool or Ray)."""
 
-    def __init__(self, jobs: list[Job], workers: int, title: str, display: Display):
-        self.jobs, self.workers, self.title, self.display = jobs, workers, title, display
+    def __init__(self, jobs: list[Job], title: str, display: Display):
+        self.jobs, self.title, self.display = jobs, title, display
         self.status = _Status(total_steps=sum(j.total_steps() for j in jobs))
-        self.ctx = mp.get_context("spawn")
-        self.channel = self.ctx.Queue()
-        self.pending = list(range(len(jobs)))
-        self.running: dict[int, tuple[mp.Process, float]] = {}
         self.results: dict[int, JobResult] = {}
 
-    def handle(self, message) -> None:
+    def begin(self, workers: int) -> None:
+        self.display.event(f"[{self.title}] {len(self.jobs)} runs, {self.status.total_steps / 1e6:.1f}M environment "
+                           f"steps, {workers} at a time")
+
+    def message(self, message) -> None:
+        """A worker's ("start", index, step, total) or ("progress", index, step, return)."""
+        kind, index, step = message[:3]
+        self.status.steps[index] = step
+        if kind == "start":
+            self.status.steps_at_start += step
+        elif kind == "progress":
+            self.status.last_return[self.jobs[index].label] = message[3]
+
+    def finished(self, index: int, out: Path, wall_time_s: float) -> JobResult:
         from irmarl.experiments.analysis import final_value
 
-        kind, index = message[0], message[1]
-        if kind == "start":
-            self.status.steps[index] = message[2]
-            self.status.steps_at_start += message[2]
-        elif kind == "progress":
-            self.status.steps[index] = message[2]
-            self.status.last_return[self.jobs[index].label] = message[3]
-        elif kind == "done":
-            process, started = self.running.pop(index)
-            process.join()
-            job, out = self.jobs[index], Path(message[2])
-            result = JobResult(job, out, True, wall_time_s=time.perf_counter() - started, final_return=final_value(out))
-            self.results[index] = result
-            self.status.steps[index] = job.total_steps()
-            self.display.event(f"[{self.title}] done {job.label} seed {job.seed}: final return "
-                               f"{result.final_return:.3f}, {_fmt_duration(result.wall_time_s)}")
+        job = self.jobs[index]
+        result = JobResult(job, out, True, wall_time_s=wall_time_s, final_return=final_value(out))
+        self.results[index] = result
+        self.status.steps[index] = job.total_steps()
+        self.display.event(f"[{self.title}] done {job.label} seed {job.seed}: final return "
+                           f"{result.final_return:.3f}, {_fmt_duration(wall_time_s)}")
+        return result
 
-    def _drain(self, timeout: float) -> None:
-        try:
-            self.handle(self.channel.get(timeout=timeout))
-            while True:
-                self.handle(self.channel.get_nowait())
-        except queue.Empty:
-            pass
+    def failed(self, index: int, error: str, wall_time_s: float) -> JobResult:
+        job = self.jobs[index]
+        result = JobResult(job, None, False, error, wall_time_s)
+        self.results[index] = result
+        self.display.event(f"[{self.title}] FAILED {job.label} seed {job.seed}: {error} "
+                           f"(rerun the command to resume it)")
+        return result
 
-    def _reap(self) -> None:
-        for index, (process, started) in list(self.running.items()):
-            if process.is_alive():
-                continue
-            self._drain(0.2)  # its last messages may still be in flight
-            if index in self.results:
-                continue
-            self.running.pop(index)
-            job = self.jobs[index]
-            error = f"worker exited with code {process.exitcode}"
-            self.results[index] = JobResult(job, None, False, error, time.perf_counter() - started)
-            self.display.event(f"[{self.title}] FAILED {job.label} seed {job.seed}: {error} "
-                               f"(rerun the command to resume it)")
+    def update(self) -> None:
+        self.display.update(self.status, len(self.results), len(self.jobs))
 
-    def run(self) -> list[JobResult]:
-        self.display.event(f"[{self.title}] {len(self.jobs)} runs, {self.status.total_steps / 1e6:.1f}M environment "
-                           f"steps, {self.workers} at a time")
-        try:
-            while self.pending or self.running:
-                while self.pending and len(self.running) < self.workers:
-                    index = self.pending.pop(0)
-                    # Not a daemon: a physics run starts worker processes of its own.
-                    process = self.ctx.Process(target=_work, args=(index, self.jobs[index], self.channel))
-                    process.start()
-                    self.running[index] = (process, time.perf_counter())
-                self._drain(0.5)
-                self._reap()
-                self.display.update(self.status, len(self.results), len(self.jobs))
-        finally:  # interrupted (Ctrl-C, an error here): no worker outlives the parent
-            for process, _ in self.running.values():
-                process.terminate()
-                process.join(timeout=10)
+    def end(self) -> list[JobResult]:
         self.display.update(self.status, len(self.results), len(self.jobs), force=True)
         if self.display.tty:
             self.display.stream.write("\n")
@@ -217,7 +189,66 @@ class _Scheduler:
         return [self.results[i] for i in range(len(self.jobs))]
 
 
+class _Pool:
+    """Starts jobs while fewer than ``workers`` run, passes their messages on, notices the dead."""
+
+    def __init__(self, progress: Progress, workers: int):
+        self.progress, self.workers = progress, workers
+        self.ctx = mp.get_context("spawn")
+        self.channel = self.ctx.Queue()
+        self.pending = list(range(len(progress.jobs)))
+        self.running: dict[int, tuple[mp.Process, float]] = {}
+
+    def _handle(self, message) -> None:
+        if message[0] != "done":
+            self.progress.message(message)
+            return
+        index = message[1]
+        process, started = self.running.pop(index)
+        process.join()
+        self.progress.finished(index, Path(message[2]), time.perf_counter() - started)
+
+    def _drain(self, timeout: float) -> None:
+        try:
+            self._handle(self.channel.get(timeout=timeout))
+            while True:
+                self._handle(self.channel.get_nowait())
+        except queue.Empty:
+            pass
+
+    def _reap(self) -> None:
+        for index, (process, started) in list(self.running.items()):
+            if process.is_alive():
+                continue
+            self._drain(0.2)  # its last messages may still be in flight
+            if index in self.running:
+                self.running.pop(index)
+                self.progress.failed(index, f"worker exited with code {process.exitcode}",
+                                     time.perf_counter() - started)
+
+    def run(self) -> None:
+        jobs = self.progress.jobs
+        try:
+            while self.pending or self.running:
+                while self.pending and len(self.running) < self.workers:
+                    index = self.pending.pop(0)
+                    # Not a daemon: a physics run starts worker processes of its own.
+                    process = self.ctx.Process(target=_work, args=(index, jobs[index], self.channel))
+                    process.start()
+                    self.running[index] = (process, time.perf_counter())
+                self._drain(0.5)
+                self._reap()
+                self.progress.update()
+        finally:  # interrupted (Ctrl-C, an error here): no worker outlives the parent
+            for process, _ in self.running.values():
+                process.terminate()
+                process.join(timeout=10)
+
+
 def run_jobs(jobs: list[Job], workers: int = 2, title: str = "train", stream: TextIO | None = None,
              interval: float = 30.0) -> list[JobResult]:
     """Train every job (``workers`` processes at a time); results in the order of ``jobs``."""
-    return _Scheduler(jobs, workers, title, Display(title, stream, interval)).run()
+    progress = Progress(jobs, title, Display(title, stream, interval))
+    progress.begin(workers)
+    _Pool(progress, workers).run()
+    return progress.end()

@@ -99,21 +99,63 @@ def load_sweep(path: str | Path) -> Sweep:
     return Sweep(data.get("name", path.stem), trials, data.get("runs_dir", "runs/sweeps"), max_retries)
 
 
-def _run_trial(config: str, argv: list[str]) -> dict:
-    """One training run (on a Ray worker): resumes an earlier attempt, returns its final metrics."""
+def _run_trial(config: str, argv: list[str], index: int, channel) -> dict:
+    """One training run (on a Ray worker): resumes an earlier attempt, reports each iteration to
+    ``channel`` (a Ray queue the driver's display reads), returns its final metrics."""
     from irmarl.experiments.analysis import final_value
+    from irmarl.experiments.runner import Reporter
     from irmarl.training.runs import METRICS, read_metrics, train_job
 
     start = time.perf_counter()
-    out = train_job(config, argv)
+    out = train_job(config, argv, callbacks=[Reporter(index, channel)])
     rows = read_metrics(out / METRICS)
     return {"run_dir": str(out), "final_return": final_value(out), "final_taken_fraction":
             final_value(out, "taken_fraction"), "env_steps": rows[-1]["global_step"],
             "wall_time_s": time.perf_counter() - start}
 
 
-def run_sweep(sweep: Sweep, address: str | None = None, num_cpus: int | None = None) -> list[dict]:
-    """Run every trial on Ray; returns one result row per trial (failed ones included)."""
+def _run_trials(sweep: Sweep, ray, stream, interval: float) -> list[dict]:
+    """Submit every trial, show their progress (irmarl.experiments.runner's display), collect one row each."""
+    from ray.util.queue import Empty, Queue
+
+    from irmarl.experiments.runner import Display, Job, Progress
+
+    runs_dir = str(Path(sweep.runs_dir) / sweep.name)
+    jobs = [Job(t.label, t.seed, t.config, t.argv(runs_dir)) for t in sweep.trials]
+    progress = Progress(jobs, sweep.name, Display(sweep.name, stream, interval))
+    progress.begin(int(ray.cluster_resources().get("CPU", 1)))
+    channel = Queue()
+    remote = ray.remote(num_cpus=1, max_retries=sweep.max_retries, retry_exceptions=True)(_run_trial)
+    started = time.perf_counter()
+    futures = {remote.remote(j.config, j.argv, i, channel): i for i, j in enumerate(jobs)}
+    outcome: dict[int, dict] = {}
+    while futures:
+        done, _ = ray.wait(list(futures), num_returns=1, timeout=0.5)
+        try:
+            for message in channel.get_nowait_batch(channel.qsize()):
+                progress.message(message)
+        except Empty:
+            pass
+        for future in done:
+            index = futures.pop(future)
+            try:
+                outcome[index] = {**ray.get(future), "status": "ok", "error": ""}
+                progress.finished(index, Path(outcome[index]["run_dir"]), time.perf_counter() - started)
+            except Exception as err:  # reported, not dropped
+                error = f"{type(err).__name__}: {str(err).splitlines()[-1][:300]}"
+                outcome[index] = {"status": "failed", "error": error}
+                progress.failed(index, error, time.perf_counter() - started)
+        progress.update()
+    progress.end()
+    return [{"label": t.label, "config": Path(t.config).stem, "seed": t.seed,
+             "overrides": " ".join(f"{k}={v}" for k, v in t.overrides.items()), **outcome[i]}
+            for i, t in enumerate(sweep.trials)]
+
+
+def run_sweep(sweep: Sweep, address: str | None = None, num_cpus: int | None = None, stream=None,
+              interval: float = 30.0) -> list[dict]:
+    """Run every trial on Ray, with the progress display of ``irmarl reproduce``; returns one result row
+    per trial (failed ones included)."""
     import ray
 
     started_here = not ray.is_initialized()
@@ -123,18 +165,7 @@ def run_sweep(sweep: Sweep, address: str | None = None, num_cpus: int | None = N
         else:
             ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
     try:
-        remote = ray.remote(num_cpus=1, max_retries=sweep.max_retries, retry_exceptions=True)(_run_trial)
-        runs_dir = str(Path(sweep.runs_dir) / sweep.name)
-        futures = [remote.remote(t.config, t.argv(runs_dir)) for t in sweep.trials]
-        rows = []
-        for trial, future in zip(sweep.trials, futures):
-            row = {"label": trial.label, "config": Path(trial.config).stem, "seed": trial.seed,
-                   "overrides": " ".join(f"{k}={v}" for k, v in trial.overrides.items())}
-            try:
-                row.update(ray.get(future), status="ok", error="")
-            except Exception as err:  # reported, not dropped
-                row.update(status="failed", error=f"{type(err).__name__}: {str(err).splitlines()[-1][:300]}")
-            rows.append(row)
+        rows = _run_trials(sweep, ray, stream, interval)
     finally:
         if started_here:
             ray.shutdown()
