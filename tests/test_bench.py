@@ -72,6 +72,8 @@ def test_trainer_benchmark_runs_the_baseline_commit_beside_this_code():
     from irmarl.tools import bench_trainer as tb
 
     result = tb.bench_trainer(rounds=1, iterations=1)
+    root = tb.repo_root()
+    assert root is not None and tb.has_commit(root, tb.BASELINE_REF), "the tests run from a full git clone"
     assert result.baseline_ref == tb.BASELINE_REF
     assert result.current_env_steps_per_s > 0 and result.baseline_env_steps_per_s > 0
     table = tb.report(result, sb3=1234.0)

@@ -84,6 +84,12 @@ def repo_root() -> Path | None:
     return Path(out)
 
 
+def has_commit(root: Path, ref: str) -> bool:
+    """Whether the checkout holds ``ref`` (a shallow clone may not)."""
+    return subprocess.run(["git", "-C", str(root), "rev-parse", "--verify", "--quiet", f"{ref}^{{commit}}"],
+                          capture_output=True).returncode == 0
+
+
 def extract(ref: str, root: Path, into: Path) -> Path:
     """The package at ``ref`` (irmarl/, train/, robots/, assets/) unpacked into ``into``."""
     archive = into / "code.tar"
@@ -117,7 +123,7 @@ def bench_trainer(baseline_ref: str | None = BASELINE_REF, rounds: int = 6, iter
     root = repo_root()
     with tempfile.TemporaryDirectory() as tmp:
         code = {"current": Path(__file__).resolve().parents[2]}
-        if baseline_ref is not None and root is not None:
+        if baseline_ref is not None and root is not None and has_commit(root, baseline_ref):
             code["baseline"] = extract(baseline_ref, root, Path(tmp))
         workers = {name: _Worker(path) for name, path in code.items()}
         try:
@@ -167,6 +173,8 @@ def bench_sb3(iterations: int = 3) -> float:
 def report(result: TrainerBench, sb3: float | None = None, num_robots: int = 4) -> str:
     lines = ["| trainer (Figure 2 config) | env steps/s per core | agent-steps/s per core | vs baseline |",
              "|:---|---:|---:|---:|"]
+    if result.baseline_env_steps_per_s is None:
+        lines.insert(0, "(no baseline: this is not a git checkout holding the baseline commit)\n")
     if result.baseline_env_steps_per_s is not None:
         lines.append(f"| irmarl at {result.baseline_ref} (baseline) | {result.baseline_env_steps_per_s:,.0f} | "
                      f"{result.baseline_env_steps_per_s * num_robots:,.0f} | 1.00x |")
