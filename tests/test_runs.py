@@ -124,3 +124,16 @@ def test_train_job_resumes_an_attempt_that_died_before_its_first_checkpoint(tmp_
     rows = read_metrics(out / "metrics.csv")
     assert [r["iteration"] for r in rows] == [1.0, 2.0]  # no rows left over from the dead attempt
     assert [r["return"] for r in rows] == [r["return"] for r in reference]
+
+
+def test_a_run_from_before_a_field_existed_resumes_while_that_field_keeps_its_default(tmp_path):
+    from irmarl.training.checkpoint import save as save_checkpoint
+
+    out = train(*small_run(tmp_path, 400))
+    state = load_checkpoint(out / "checkpoint.pt")
+    del state["args"]["backend"], state["env_config"]["control_substeps"]  # as written by an older irmarl
+    save_checkpoint(state, out / "checkpoint.pt")
+    assert train(*small_run(tmp_path, 800), resume=True) == out  # defaults: the same config
+    assert len(read_metrics(out / "metrics.csv")) == 4
+    with pytest.raises(ConfigError, match=r"different config \(learning_rate, env\.cost changed\)"):
+        train(*small_run(tmp_path, 800, extra=["--learning_rate", "0.01", "--env.cost", "2.0"]), resume=True)

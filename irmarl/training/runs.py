@@ -40,6 +40,20 @@ TIMING_KEYS = ("sps",)
 RESUMABLE_CHANGES = ("quiet", "total_steps", "physics_workers")
 
 
+def config_changes(saved: dict, now, skip: Sequence[str] = ()) -> list[str]:
+    """Fields of the dataclass ``now`` whose value differs from the checkpoint's ``saved`` dict.
+
+    A field the checkpoint lacks (it was written before the field existed) counts as
+    unchanged while ``now`` holds the field's default, so older runs keep resuming.
+    """
+    defaults = {f.name: f.default if f.default is not dataclasses.MISSING else f.default_factory()
+                for f in dataclasses.fields(now)
+                if f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING}
+    current = dataclasses.asdict(now)
+    names = sorted((set(saved) | set(current)) - set(skip))
+    return [k for k in names if saved.get(k, defaults.get(k)) != current.get(k)]
+
+
 def run_dir(args: Args) -> Path:
     return Path(args.runs_dir) / args.name / f"seed{args.seed}"
 
@@ -178,11 +192,13 @@ def train(args: Args, env_config: WorldConfig, *, llm: LLMConfig | None = None,
     rand_state = None if randomization is None else dataclasses.asdict(randomization)
     state = checkpoint.load(ckpt) if resume and ckpt.exists() else None
     if state is not None:
-        saved = {k: v for k, v in state["args"].items() if k not in RESUMABLE_CHANGES}
-        now = {k: v for k, v in dataclasses.asdict(args).items() if k not in RESUMABLE_CHANGES}
-        if saved != now or state["env_config"] != dataclasses.asdict(env_config) or \
-                state.get("randomization") != rand_state:
-            raise ConfigError("config", f"--resume: {ckpt} was written with a different config")
+        changed = [*config_changes(state["args"], args, skip=RESUMABLE_CHANGES),
+                   *(f"env.{k}" for k in config_changes(state["env_config"], env_config))]
+        if state.get("randomization") != rand_state:
+            changed.append("randomization")
+        if changed:
+            raise ConfigError("config", f"--resume: {ckpt} was written with a different config "
+                              f"({', '.join(changed)} changed)")
     weights = initial_weights(args, env_config) if args.init_checkpoint and state is None else None
     out.mkdir(parents=True, exist_ok=True)
     own_norm = norm is None
