@@ -66,6 +66,32 @@ def dips(result: dict) -> str:
                            "90% of max"], rows)
 
 
+def _span(values: list[float], fmt) -> str:
+    values = [v for v in values if v is not None and not math.isnan(v)]
+    if not values:
+        return "-"
+    low, high = min(values), max(values)
+    return fmt(low) if low == high else f"{fmt(low)} - {fmt(high)}"
+
+
+def dip_summary(result: dict) -> str:
+    """One row per arm: how many seeds dip, how deep, where the bottom is, when they are back."""
+    def reached(value) -> bool:
+        return value is not None and not math.isnan(value)
+
+    rows = []
+    for label, r in result["arms"].items():
+        seeds = r["dip"]
+        dipped = [d for d in seeds if d["dips"]]
+        back = [d["recovered_step"] for d in dipped if reached(d["recovered_step"])]
+        at_90 = [d["step_90"] for d in seeds if reached(d["step_90"])]
+        rows.append([label, f"{len(dipped)}/{len(seeds)}", _span([d["depth"] for d in dipped], "{:.2f}".format),
+                     _span([d["minimum_step"] for d in dipped], _steps),
+                     "-" if not dipped else f"{len(back)}/{len(dipped)}" + (f", {_span(back, _steps)}" if back else ""),
+                     f"{len(at_90)}/{len(seeds)}" + (f", {_span(at_90, _steps)}" if at_90 else "")])
+    return markdown_table(["arm", "seeds that dip", "depth", "bottom at", "back at start", "reach 90% of max"], rows)
+
+
 def sparse(s: dict) -> str:
     return (f"random play clears {s['random_taken_fraction']:.3f} of the piles\n\n"
             + markdown_table(["c/b", "arm", "final return per robot", "fraction of max", "piles cleared",
@@ -128,6 +154,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m irmarl.experiments.tables", description=__doc__.split("\n")[0])
     parser.add_argument("root", help="a folder holding <name>_summary.json files (searched recursively)")
     parser.add_argument("--only", nargs="+", default=None, choices=sorted(PRINTERS))
+    parser.add_argument("--per_seed", action="store_true", help="the dip table seed by seed")
     a = parser.parse_args(argv)
     for name, printer in PRINTERS.items():
         if a.only and name not in a.only:
@@ -137,7 +164,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"### {name} ({path})\n\n{printer(summary)}\n")
             if name in ("controls", "sparse"):
                 result = summary["rows"]["1.5"] if name == "controls" else summary
-                print(f"#### {name}: does the return dip first? (5-iteration moving average)\n\n{dips(result)}\n")
+                table = dips(result) if a.per_seed else dip_summary(result)
+                print(f"#### {name}: does the return dip first? (5-iteration moving average)\n\n{table}\n")
     return 0
 
 
