@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ast
 import re
+import subprocess
 import tomllib
 from pathlib import Path
 
@@ -36,3 +37,11 @@ def test_every_declared_dependency_is_imported():
     unused = [dep for dep in PROJECT["dependencies"]
               if re.match(r"[A-Za-z0-9_.-]+", dep).group().lower().replace("-", "_") not in imported]
     assert unused == []
+
+
+def test_the_layer_contracts_hold():
+    # The same check .ci/run makes first; here so the README's test command guards the layering too.
+    contracts = tomllib.loads((PROJECT_ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]["contracts"]
+    done = subprocess.run(["lint-imports"], capture_output=True, text=True, cwd=PROJECT_ROOT)
+    assert done.returncode == 0, done.stdout[-2000:]
+    assert f"{len(contracts)} kept, 0 broken" in done.stdout
