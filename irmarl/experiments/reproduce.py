@@ -213,7 +213,7 @@ def sparse(out: Path, budget: Budget, side: int = 16) -> dict:
     world = ["--env.height", str(side), "--env.width", str(side)]
     result = run_controls("sparse", out, budget, world)
     _controls_figure(result, out / "sparse.png",
-                     f"Sparse world ({side}x{side}, 5 piles, c/b = 1.5; random play clears "
+                     f"Sparse world ({side}x{side}, 5 piles, c/b = 1.5: public-goods regime; random play clears "
                      f"{result['random_taken_fraction']:.0%})\n{budget.describe(Arm('', 'ssg_irppo'))}, "
                      f"5-iteration moving average")
     return _write(out, "sparse", {**result, "budget": dataclasses.asdict(budget),
@@ -264,7 +264,7 @@ def _freerider_figure(table: dict, ks, path: Path, budget: str) -> None:
         ax.set_xticks(list(ks))
     axes[0].axhline(0, color="k", lw=0.5)
     axes[0].legend(fontsize=8)
-    fig.suptitle(f"Free-riders in Figure 2's world ({budget})", fontsize=10)
+    fig.suptitle(f"Free-riders in Figure 2's world (c/b = 1.5: public-goods regime; {budget})", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -298,7 +298,7 @@ def selfishness(out: Path, budget: Budget, values: tuple[float, ...] = (0.5, 1.0
     ax.set_xlabel("baseline selfishness s")
     ax.set_ylabel("final fraction of piles cleared")
     ax.set_ylim(0, 1.05)
-    ax.set_title(f"Selfishness sweep, c/b = 1.5 ({budget.describe(arms[0])})", fontsize=10)
+    ax.set_title(f"Selfishness sweep, c/b = 1.5: public-goods regime ({budget.describe(arms[0])})", fontsize=10)
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out / "selfishness.png", dpi=110)
