@@ -27,3 +27,12 @@ def test_every_committed_summary_prints(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "| 1.5 | willis | 3.000 ± 0.100 | 0.960 |" in out and "| willis | 0/1 | - | - | - | 1/1, 0.10 M |" in out
     assert tables.main(["docs"]) == 0  # the README's own summaries
+
+
+def test_finetune_table_reads_millimetres_and_rates():
+    metric = lambda mean: {"mean": mean, "std": 0.0, "per_seed": [mean]}  # noqa: E731
+    s = {"table": {"fine-tuned, strong": {"return": metric(3.0), "taken_fraction": metric(0.96),
+                                          "move_miss_rate": metric(0.0125), "tracking_error_mean": metric(0.016),
+                                          "tracking_error_p95": metric(0.059)}}}
+    row = tables.finetune(s).splitlines()[2]
+    assert row == "| fine-tuned, strong | 3.000 ± 0.000 | 0.960 ± 0.000 | 0.0125 ± 0.0000 | 16.0 / 59.0 |"

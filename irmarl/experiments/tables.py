@@ -146,8 +146,18 @@ def scale(s: dict) -> str:
     return markdown_table(["piles cleared", *[f"N = {n}" for n in s["ns"]]], rows)
 
 
+def finetune(s: dict) -> str:
+    rows = []
+    for label, r in s["table"].items():
+        rows.append([label, _pm(r["return"]), _pm(r["taken_fraction"]), _pm(r["move_miss_rate"], 4),
+                     f"{r['tracking_error_mean']['mean'] * 1e3:.1f} / {r['tracking_error_p95']['mean'] * 1e3:.1f}"])
+    return markdown_table(["policy, physics world", "return per robot", "piles taken", "moves that miss their cell",
+                           "tracking error mean / p95 (mm)"], rows)
+
+
 PRINTERS = {"fig2": fig2, "controls": controls, "sparse": sparse, "freeriders": freeriders,
-            "selfishness": selfishness, "ssh": stag_hunt, "ssh_dilemma": stag_hunt, "phase": phase, "scale": scale}
+            "selfishness": selfishness, "ssh": stag_hunt, "ssh_dilemma": stag_hunt, "phase": phase, "scale": scale,
+            "finetune": finetune}
 
 
 def main(argv: list[str] | None = None) -> int:
