@@ -20,8 +20,13 @@ def _pm(metric: dict | None, digits: int = 3) -> str:
     return f"{metric['mean']:.{digits}f} ± {metric['std']:.{digits}f}"
 
 
+def _reached(value: float | None) -> bool:
+    """A step a curve got to (the summaries write NaN or null for never)."""
+    return value is not None and not math.isnan(value)
+
+
 def _steps(value: float) -> str:
-    return "never" if value is None or math.isnan(value) else f"{value / 1e6:.2f} M"
+    return f"{value / 1e6:.2f} M" if _reached(value) else "never"
 
 
 def fig2(s: dict) -> str:
@@ -34,6 +39,9 @@ def fig2(s: dict) -> str:
                      ", ".join(f"{v:.3f}" for v in r["fraction_of_max"])])
     return markdown_table(["final (last 10 iterations)", "return per robot", "fraction of max",
                            "per seed (fraction of max)"], rows)
+
+
+CONTROLS_HEADER = ["c/b", "arm", "final return per robot", "fraction of max", "piles cleared", "reputation in force"]
 
 
 def controls_rows(result: dict, ratio: str) -> list[list[str]]:
@@ -51,8 +59,7 @@ def controls(s: dict) -> str:
     for ratio in ("1.5", "1", "0.5"):
         if ratio in s["rows"]:
             rows += controls_rows(s["rows"][ratio], ratio)
-    return markdown_table(["c/b", "arm", "final return per robot", "fraction of max", "piles cleared",
-                           "reputation in force"], rows)
+    return markdown_table(CONTROLS_HEADER, rows)
 
 
 def dips(result: dict) -> str:
@@ -67,7 +74,7 @@ def dips(result: dict) -> str:
 
 
 def _span(values: list[float], fmt) -> str:
-    values = [v for v in values if v is not None and not math.isnan(v)]
+    values = [v for v in values if _reached(v)]
     if not values:
         return "-"
     low, high = min(values), max(values)
@@ -76,15 +83,12 @@ def _span(values: list[float], fmt) -> str:
 
 def dip_summary(result: dict) -> str:
     """One row per arm: how many seeds dip, how deep, where the bottom is, when they are back."""
-    def reached(value) -> bool:
-        return value is not None and not math.isnan(value)
-
     rows = []
     for label, r in result["arms"].items():
         seeds = r["dip"]
         dipped = [d for d in seeds if d["dips"]]
-        back = [d["recovered_step"] for d in dipped if reached(d["recovered_step"])]
-        at_90 = [d["step_90"] for d in seeds if reached(d["step_90"])]
+        back = [d["recovered_step"] for d in dipped if _reached(d["recovered_step"])]
+        at_90 = [d["step_90"] for d in seeds if _reached(d["step_90"])]
         rows.append([label, f"{len(dipped)}/{len(seeds)}", _span([d["depth"] for d in dipped], "{:.2f}".format),
                      _span([d["minimum_step"] for d in dipped], _steps),
                      "-" if not dipped else f"{len(back)}/{len(dipped)}" + (f", {_span(back, _steps)}" if back else ""),
@@ -94,8 +98,7 @@ def dip_summary(result: dict) -> str:
 
 def sparse(s: dict) -> str:
     return (f"random play clears {s['random_taken_fraction']:.3f} of the piles\n\n"
-            + markdown_table(["c/b", "arm", "final return per robot", "fraction of max", "piles cleared",
-                              "reputation in force"], controls_rows(s, "1.5")))
+            + markdown_table(CONTROLS_HEADER, controls_rows(s, "1.5")))
 
 
 def freeriders(s: dict) -> str:
