@@ -70,13 +70,30 @@ def test_gradient_clipping_is_per_robot():
     assert torch.allclose(agents.actor.flat.grad[1, :2], torch.tensor([0.03, 0.04]))
 
 
-def test_sampling_follows_the_probabilities():
+@pytest.mark.parametrize("dim", [-1, 0])
+def test_sampling_follows_the_probabilities(dim):
     torch.manual_seed(0)
     probs = torch.tensor([0.1, 0.2, 0.3, 0.4, 0.0])
-    draws = sample_actions(probs.log().expand(200_000, 5))
+    log_probs = probs.log().expand(200_000, 5)
+    draws = sample_actions(log_probs if dim == -1 else log_probs.T.contiguous(), dim=dim)
+    assert draws.shape == (200_000,)
     freq = torch.bincount(draws, minlength=5).double() / draws.numel()
     assert torch.allclose(freq, probs.double(), atol=0.005)  # std error <= 0.0011
     assert freq[4] == 0
+
+
+def test_act_returns_each_sampled_action_with_its_log_probability():
+    torch.manual_seed(0)
+    agents = RobotAgents(3, 10, hidden=16)
+    x = torch.randn(3, 7, 10)
+    with torch.no_grad():
+        agents.actor.flat.mul_(20.0)  # peaked policies: a wrong pairing of actions and log-probs shows
+        for _ in range(2):  # the second time after an in-place update, which the cached weights follow
+            action, logp = agents.act(x)
+            expected = agents.log_probs(x).gather(-1, action.unsqueeze(-1)).squeeze(-1)
+            assert action.shape == logp.shape == (3, 7)
+            torch.testing.assert_close(logp, expected)
+            agents.actor.flat.add_(torch.randn_like(agents.actor.flat))
 
 
 @pytest.mark.parametrize("transform", TRANSFORMS)
@@ -219,18 +236,23 @@ def test_bad_config_names_the_key(data, overrides, key):
 def test_a_reduced_budget_run_is_pinned():
     """Five iterations of the Figure 2 config (16 worlds, seed 7): the numbers this trainer produced
     when it was written (the layout move and refactors must not change learning). Counts are exact;
-    losses carry float noise from the BLAS kernels of another CPU, hence the relative tolerance."""
+    losses carry float noise from the BLAS kernels of another CPU, hence the relative tolerance.
+
+    Re-pinned once, when the rollout's sampler changed from an exponential race to an inverse CDF
+    (a different draw from the same distribution). The hand-written PPO gradient landed in the same
+    change; with the old sampler it reproduced the old pin (return 2.421875, taken 0.775,
+    reputation 0.609375, losses within 4e-6 relative), so the gradient alone changed nothing."""
     cfg = load_run_config(train_config("ssg_irppo"), ["--num_envs", "16", "--num_steps", "50", "--num_minibatches",
                                                       "4", "--update_epochs", "4", "--total_steps", "4000",
                                                       "--seed", "7", "--quiet", "true"])
     trainer = Trainer(cfg.args, cfg.env)
     for _ in range(5):
         m = trainer.iterate()
-    assert (m["return"], m["taken_fraction"], m["coop_per_episode"], m["episodes"]) == (2.421875, 0.775, 3.875, 16.0)
-    assert (m["reputation"], m["reputation_in_force"]) == (0.609375, pytest.approx(0.6009375, abs=1e-12))
-    assert m["pg_loss"] == pytest.approx(-0.0010598590597510338, rel=1e-4)
-    assert m["v_loss"] == pytest.approx(0.06577403843402863, rel=1e-4)
-    assert m["entropy"] == pytest.approx(1.5924673080444336, rel=1e-5)
+    assert (m["return"], m["taken_fraction"], m["coop_per_episode"], m["episodes"]) == (2.3046875, 0.7375, 3.6875, 16.0)
+    assert (m["reputation"], m["reputation_in_force"]) == (0.6875, pytest.approx(0.6334375, abs=1e-12))
+    assert m["pg_loss"] == pytest.approx(-0.0012161805061623454, rel=1e-4)
+    assert m["v_loss"] == pytest.approx(0.07842136919498444, rel=1e-4)
+    assert m["entropy"] == pytest.approx(1.5947505235671997, rel=1e-5)
 
 
 def test_taken_fraction_counts_items_taken_per_episode():

@@ -10,6 +10,8 @@ every ratio compares numbers taken side by side. The first variant is the
 trainer's network as it was before the speed-up (per-layer parameters, a
 ``Categorical`` per call, clipping parameter by parameter, unfused Adam); the
 levers that did not pay are measured against the variant they were tried on.
+The last two update rows run the trainer's whole loss (normalised advantages and
+the clipped value loss on top of the rows above): compare them with each other.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import torch.nn as nn
 from torch.distributions import Categorical
 
 from irmarl.training.ippo import RobotAgents, keep_freed_memory
+from irmarl.training.ppo_grad import LossCoefs, ppo_loss_backward
 
 N, D, H, A, M, B = 4, 27, 64, 5, 800, 64  # robots, inputs, hidden, actions, minibatch, worlds
 
@@ -102,6 +105,36 @@ def _update_step(agents, optimizer, clip, autocast: bool = False, compiled: Call
     return step
 
 
+def _full_loss_step(agents, optimizer, by_hand: bool):
+    """The trainer's whole loss (normalised advantages, clipped value loss): by autograd as the trainer
+    computed it before, or by :func:`irmarl.training.ppo_grad.ppo_loss_backward` as it does now."""
+    co = LossCoefs(clip_coef=0.2, ent_coef=0.01, vf_coef=0.5, clip_vloss=True, norm_adv=True)
+    x, action = torch.randn(N, M, D), torch.randint(0, A, (N, M))
+    with torch.no_grad():
+        old_logp = agents.log_probs(x).gather(-1, action.unsqueeze(-1)).squeeze(-1) + 0.1 * torch.randn(N, M)
+        old_value = agents.value(x) + 0.1 * torch.randn(N, M)
+    adv, ret, weight = torch.randn(N, M), torch.randn(N, M), torch.ones(N)
+
+    def autograd_step():
+        logp, entropy, value = agents.evaluate(x, action)
+        ratio = (logp - old_logp).exp()
+        a = (adv - adv.mean(1, keepdim=True)) / (adv.std(1, keepdim=True) + 1e-8)
+        pg = torch.max(-a * ratio, -a * ratio.clamp(0.8, 1.2)).mean(1)
+        v_clipped = old_value + (value - old_value).clamp(-0.2, 0.2)
+        v_loss = 0.5 * torch.max((value - ret) ** 2, (v_clipped - ret) ** 2).mean(1)
+        loss = (weight * (pg - 0.01 * entropy.mean(1) + 0.5 * v_loss)).sum()
+        optimizer.zero_grad()
+        loss.backward()
+        agents.clip_grad_norm_per_robot(0.5)
+        optimizer.step()
+
+    def by_hand_step():
+        ppo_loss_backward(agents, x, action, old_logp, adv, ret, old_value, weight, co)
+        agents.clip_grad_norm_per_robot(0.5)
+        optimizer.step()
+    return by_hand_step if by_hand else autograd_step
+
+
 def agents_copies(agents) -> int:
     return agents.num_robots if hasattr(agents, "num_robots") else N
 
@@ -119,7 +152,7 @@ def variants() -> dict[str, Callable[[], None]]:
     out["+ one flat parameter row per robot (clip and Adam on 2 tensors)"] = _update_step(
         flat, torch.optim.Adam(flat.parameters(), lr=1e-3, eps=1e-5), flat.clip_grad_norm_per_robot)
     fused = RobotAgents(N, D, H)
-    out["+ fused Adam (the trainer now)"] = _update_step(
+    out["+ fused Adam"] = _update_step(
         fused, torch.optim.Adam(fused.parameters(), lr=1e-3, eps=1e-5, fused=True), fused.clip_grad_norm_per_robot)
     bf = RobotAgents(N, D, H)
     out["tried: bf16 autocast (AMX)"] = _update_step(
@@ -134,6 +167,11 @@ def variants() -> dict[str, Callable[[], None]]:
         step = _update_step(stacked, torch.optim.Adam(stacked.parameters(), lr=1e-3, eps=1e-5, fused=True),
                             stacked.clip_grad_norm_per_robot)
         out[f"tried: {seeds} seeds stacked as extra network copies (time per seed)"] = _per_seed(step, seeds)
+    for by_hand, name in ((False, "the trainer's whole loss (+ clipped value loss, normalised advantages), autograd"),
+                          (True, "+ the gradient by hand, actor and critic one stack (the trainer now)")):
+        agents = RobotAgents(N, D, H)
+        out[name] = _full_loss_step(agents, torch.optim.Adam(agents.parameters(), lr=1e-3, eps=1e-5, fused=True),
+                                    by_hand)
     return out
 
 
@@ -152,15 +190,18 @@ def rollout_variants() -> dict[str, Callable[[], None]]:
         with torch.no_grad():
             old.act(x)
 
+    def race():
+        with torch.no_grad():
+            log_probs = new.log_probs(x)
+            action = (log_probs - torch.empty_like(log_probs).exponential_().log()).argmax(-1)
+            log_probs.gather(-1, action.unsqueeze(-1))
+
     def now():
         with torch.no_grad():
-            from irmarl.training.ippo import sample_actions
-
-            log_probs = new.log_probs(x)
-            action = sample_actions(log_probs)
-            log_probs.gather(-1, action.unsqueeze(-1))
+            new.act(x)
     return {"before (Categorical; actor and critic every step)": before,
-            "now (actor only, exponential-race sampling; values batched after the rollout)": now}
+            "actor only, exponential-race sampling; values batched after the rollout": race,
+            "+ inverse-CDF draw, action-major softmax, weight views made once (the trainer now)": now}
 
 
 def timed(fns: dict[str, Callable[[], None]], rounds: int, repeat: int) -> dict[str, float]:

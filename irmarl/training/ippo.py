@@ -11,7 +11,10 @@ cooperative acts into the next reputations.
 The robots' networks are stacked: all of a robot's weights are one row of a
 flat parameter, each layer is a view of those rows and runs every robot in one
 batched matmul, so N independent policies cost about as much as one. Gradient
-clipping is per row, so no robot's update depends on another's gradients.
+clipping is per row, so no robot's update depends on another's gradients. The
+PPO loss's gradient is written out by hand (:mod:`irmarl.training.ppo_grad`,
+tested against autograd): at these sizes autograd's bookkeeping cost more than
+the matmuls.
 
 Scripted robots (``scripted_robots``) act by a fixed policy
 (:mod:`irmarl.games.scripted`); their networks are never updated.
@@ -34,6 +37,7 @@ from irmarl.games.constants import NUM_ACTIONS
 from irmarl.games.scripted import SCRIPTED, scripted_actions
 from irmarl.ir.norms import INITIAL, NORMS, Interactions, Norm, ThresholdNorm, initial_reputations
 from irmarl.ir.transforms import TRANSFORMS, rescale_rewards
+from irmarl.training.ppo_grad import LossCoefs, ppo_loss_backward
 from irmarl.validation import ConfigError, check_choice, check_int, check_number
 
 def keep_freed_memory() -> bool:
@@ -212,8 +216,16 @@ class StackedMLP(nn.Module):
                         self.flat[:, end:end + fan_out].view(self.copies, 1, fan_out)))
         return out
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        layers = self.weights()
+    def detached_weights(self) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """:meth:`weights` outside autograd, made once: views follow the in-place updates of the
+        optimizer and of ``load_state_dict``, and the rollout's 50 calls per iteration skip 12 ops each."""
+        if getattr(self, "_detached", None) is None:
+            self._detached = [(w.detach(), b.detach()) for w, b in self.weights()]
+        return self._detached
+
+    def forward(self, x: torch.Tensor, layers: list[tuple[torch.Tensor, torch.Tensor]] | None = None
+                ) -> torch.Tensor:
+        layers = self.weights() if layers is None else layers
         for weight, bias in layers[:-1]:
             x = torch.tanh(torch.baddbmm(bias, x, weight))
         weight, bias = layers[-1]
@@ -230,11 +242,11 @@ class RobotAgents(nn.Module):
         self.actor = StackedMLP(copies, [obs_dim, hidden, hidden, NUM_ACTIONS], out_std=0.01)
         self.critic = StackedMLP(copies, [obs_dim, hidden, hidden, 1], out_std=1.0)
 
-    def _run(self, net: StackedMLP, x: torch.Tensor) -> torch.Tensor:
+    def _run(self, net: StackedMLP, x: torch.Tensor, layers=None) -> torch.Tensor:
         if self.share:  # one copy sees every robot's samples
             n, m, d = x.shape
-            return net(x.reshape(1, n * m, d)).reshape(n, m, -1)
-        return net(x)
+            return net(x.reshape(1, n * m, d), layers).reshape(n, m, -1)
+        return net(x, layers)
 
     def logits(self, x: torch.Tensor) -> torch.Tensor:
         return self._run(self.actor, x)
@@ -245,6 +257,14 @@ class RobotAgents(nn.Module):
     def log_probs(self, x: torch.Tensor) -> torch.Tensor:
         """Log-probabilities (N, M, NUM_ACTIONS) of every action."""
         return self.logits(x).log_softmax(-1)
+
+    def act(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """A sampled action and its log-probability, each (N, M). Action-major inside: a softmax and
+        a cumulative sum over 5 numbers on a leading axis cost a third of those over the last."""
+        logits = self._run(self.actor, x, self.actor.detached_weights())
+        log_probs = logits.transpose(1, 2).log_softmax(1)  # (N, A, M)
+        action = sample_actions(log_probs, dim=1)
+        return action, log_probs.gather(1, action.unsqueeze(1)).squeeze(1)
 
     def evaluate(self, x: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """(log_prob of ``action``, entropy, value), each (N, M)."""
@@ -262,10 +282,13 @@ class RobotAgents(nn.Module):
         return norms
 
 
-def sample_actions(log_probs: torch.Tensor) -> torch.Tensor:
-    """One action per row of ``log_probs`` (..., A) by an exponential race: argmax_a log p_a - log E_a
-    with E_a ~ Exp(1) picks a with probability p_a (cheaper than building a Categorical)."""
-    return (log_probs - torch.empty_like(log_probs).exponential_().log()).argmax(-1)
+def sample_actions(log_probs: torch.Tensor, dim: int = -1) -> torch.Tensor:
+    """One action per row of ``log_probs`` along ``dim`` by inverting the CDF with one uniform draw:
+    the action is the number of cumulative probabilities below u (cheaper than a Categorical)."""
+    dim = dim % log_probs.dim()
+    cdf = log_probs.exp().cumsum(dim)
+    draw = torch.rand(*cdf.shape[:dim], 1, *cdf.shape[dim + 1:])
+    return (cdf.narrow(dim, 0, cdf.shape[dim] - 1) < draw).sum(dim)
 
 
 # ---------------------------------------------------------------------------
@@ -442,6 +465,7 @@ class Trainer:
         self.agents = RobotAgents(n, self.env.obs_dim, args.hidden_size, args.share_parameters)
         self.optimizer = torch.optim.Adam(self.agents.parameters(), lr=args.learning_rate, eps=1e-5, fused=True)
         self.tracker = EpisodeTracker(b, n, self.game.event_names)
+        self.loss_coefs = LossCoefs(args.clip_coef, args.ent_coef, args.vf_coef, args.clip_vloss, args.norm_adv)
         self.batch_events = np.zeros((b, n), np.int64)
         self.batch_episodes = 0
         self.iteration, self.global_step = 0, 0
@@ -492,12 +516,13 @@ class Trainer:
         for step in range(t_len):
             obs_buf[step] = torch.from_numpy(self.next_obs).transpose(0, 1)  # (N, B, D)
             with torch.no_grad():
-                log_probs = self.agents.log_probs(obs_buf[step])
-                action = sample_actions(log_probs)
+                action, logp_buf[step] = self.agents.act(obs_buf[step])
             if self.scripted.size:
                 self._put_scripted(action)
+                with torch.no_grad():  # log-probs of the actions taken (scripted rows weigh zero but stay finite)
+                    log_probs = self.agents.log_probs(obs_buf[step])
+                    logp_buf[step] = log_probs.gather(-1, action.unsqueeze(-1)).squeeze(-1)
             act_buf[step] = action
-            logp_buf[step] = log_probs.gather(-1, action.unsqueeze(-1)).squeeze(-1)
             result = self.env.step(action.T.numpy())
             out = result.outcome
             scaled = rescale_rewards(out.rewards, self.reputations, args.selfishness, args.transform)
@@ -540,35 +565,15 @@ class Trainer:
         totals = torch.zeros(5)
         for _ in range(args.update_epochs):
             perm = torch.randperm(self.batch_size)
-            b_obs, b_act, b_logp, b_adv, b_ret, b_val = (x[:, perm] for x in batch)
+            b_obs, b_act, b_logp, b_adv, b_ret, b_val = (x.index_select(1, perm) for x in batch)
             for lo in range(0, self.batch_size, mb_size):
                 mb = slice(lo, lo + mb_size)
-                new_logp, entropy, new_value = self.agents.evaluate(b_obs[:, mb], b_act[:, mb])
-                log_ratio = new_logp - b_logp[:, mb]
-                ratio = log_ratio.exp()
-                mb_adv = b_adv[:, mb]
-                if args.norm_adv:
-                    mb_adv = (mb_adv - mb_adv.mean(1, keepdim=True)) / (mb_adv.std(1, keepdim=True) + 1e-8)
-                pg_loss = torch.max(-mb_adv * ratio,
-                                    -mb_adv * ratio.clamp(1 - args.clip_coef, 1 + args.clip_coef)).mean(1)
-                if args.clip_vloss:
-                    v_clipped = b_val[:, mb] + (new_value - b_val[:, mb]).clamp(-args.clip_coef, args.clip_coef)
-                    v_loss = 0.5 * torch.max((new_value - b_ret[:, mb]) ** 2,
-                                             (v_clipped - b_ret[:, mb]) ** 2).mean(1)
-                else:
-                    v_loss = 0.5 * ((new_value - b_ret[:, mb]) ** 2).mean(1)
-                ent = entropy.mean(1)
-                # Summing per-robot losses keeps each robot's gradient its own.
-                loss = (weight * (pg_loss - args.ent_coef * ent + args.vf_coef * v_loss)).sum()
-                self.optimizer.zero_grad()
-                loss.backward()
+                # The loss's forward and its gradient, by hand: it writes every entry of .grad.
+                per_robot = ppo_loss_backward(self.agents, b_obs[:, mb], b_act[:, mb], b_logp[:, mb],
+                                              b_adv[:, mb], b_ret[:, mb], b_val[:, mb], weight, self.loss_coefs)
                 self.agents.clip_grad_norm_per_robot(args.max_grad_norm)
                 self.optimizer.step()
-                with torch.no_grad():
-                    approx_kl = ((ratio - 1) - log_ratio).mean(1)
-                    clipfrac = ((ratio - 1.0).abs() > args.clip_coef).float().mean(1)
-                    per_robot = torch.stack([pg_loss, v_loss, ent, approx_kl, clipfrac])  # (5, N)
-                    totals += (per_robot * weight).sum(1) / weight.sum()
+                totals += (per_robot * weight).sum(1) / weight.sum()
         stats = dict(zip(("pg_loss", "v_loss", "entropy", "approx_kl", "clipfrac"),
                          (totals / (args.update_epochs * args.num_minibatches)).tolist()))
 
