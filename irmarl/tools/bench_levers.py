@@ -229,7 +229,9 @@ def main(argv: list[str] | None = None) -> int:
         if malloc:
             keep_freed_memory()
         results[label] = timed(variants(), a.rounds, 5)
-    base = results["glibc malloc defaults"]["before (layerwise params, Categorical, per-param clip, Adam)"]
+    # The two malloc columns run one after the other (mallopt cannot be undone in a process), so each
+    # ratio compares times of one column, taken in the same interleaved rounds.
+    base = results["malloc keeps freed memory"]["before (layerwise params, Categorical, per-param clip, Adam)"]
     print("| lever (PPO minibatch update: 4 robots x 800 samples) | malloc defaults ms | keeps freed ms | "
           "vs before |\n|:---|---:|---:|---:|")
     for name in results["glibc malloc defaults"]:

@@ -1,0 +1,16 @@
+"""The trainer profile: every part is counted inside the real loop, and the trainer is left as it was."""
+
+from irmarl.tools import profile_trainer
+from irmarl.training import ippo
+
+
+def test_the_parts_are_timed_and_the_trainer_is_restored():
+    originals = ippo.ppo_loss_backward, ippo.compute_gae, ippo.rescale_rewards, ippo.summarize
+    total, parts = profile_trainer.profile(iterations=2, warmup=1)
+    assert (ippo.ppo_loss_backward, ippo.compute_gae, ippo.rescale_rewards, ippo.summarize) == originals
+    for part in ("PPO loss and gradient (by hand)", "Adam step", "env step (numpy grid)",
+                 "rollout policy call (sample)", "critic over the rollout", "GAE"):
+        assert parts[part] > 0, part
+    assert sum(parts.values()) < total
+    # 16 minibatch updates against 2 critic passes: the update must be the larger part
+    assert parts["PPO loss and gradient (by hand)"] > parts["critic over the rollout"]
