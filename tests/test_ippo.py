@@ -94,6 +94,9 @@ def test_act_returns_each_sampled_action_with_its_log_probability():
             assert action.shape == logp.shape == (3, 7)
             torch.testing.assert_close(logp, expected)
             agents.actor.flat.add_(torch.randn_like(agents.actor.flat))
+        agents.load_state_dict(RobotAgents(3, 10, hidden=16).state_dict(), assign=True)  # new parameter objects
+        action, logp = agents.act(x)
+        torch.testing.assert_close(logp, agents.log_probs(x).gather(-1, action.unsqueeze(-1)).squeeze(-1))
 
 
 @pytest.mark.parametrize("transform", TRANSFORMS)

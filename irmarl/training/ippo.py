@@ -219,9 +219,10 @@ class StackedMLP(nn.Module):
     def detached_weights(self) -> list[tuple[torch.Tensor, torch.Tensor]]:
         """:meth:`weights` outside autograd, made once: views follow the in-place updates of the
         optimizer and of ``load_state_dict``, and the rollout's 50 calls per iteration skip 12 ops each."""
-        if getattr(self, "_detached", None) is None:
-            self._detached = [(w.detach(), b.detach()) for w, b in self.weights()]
-        return self._detached
+        cached = getattr(self, "_detached", None)
+        if cached is None or cached[0] != self.flat.data_ptr():  # remade if the parameter was replaced
+            cached = self._detached = (self.flat.data_ptr(), [(w.detach(), b.detach()) for w, b in self.weights()])
+        return cached[1]
 
     def forward(self, x: torch.Tensor, layers: list[tuple[torch.Tensor, torch.Tensor]] | None = None
                 ) -> torch.Tensor:
