@@ -15,17 +15,15 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
+from irmarl.resources import train_config
 from irmarl.training import ippo
 from irmarl.training.run_config import load_run_config
-
-TRAIN = Path(__file__).resolve().parents[2] / "train"
 
 
 def profile(config: str = "ssg_irppo", iterations: int = 20, warmup: int = 3) -> tuple[float, dict[str, float]]:
     """(CPU ms per iteration, {part: CPU ms per iteration}) over ``iterations`` after ``warmup``."""
-    cfg = load_run_config(TRAIN / f"{config}.toml", ["--quiet", "true"])
+    cfg = load_run_config(train_config(config), ["--quiet", "true"])
     trainer = ippo.Trainer(cfg.args, cfg.env)
     for _ in range(warmup):
         trainer.iterate()

@@ -207,14 +207,17 @@ class StackedMLP(nn.Module):
                 flat[c, start:start + fan_in * fan_out] = weight.T.reshape(-1)
         self.flat = nn.Parameter(flat)
 
+    def blocks(self, flat: torch.Tensor | None = None) -> list[torch.Tensor]:
+        """Each layer's weight with its bias as the last row, (copies, in + 1, out), as views of ``flat``
+        (the parameter by default, or a tensor laid out like it, e.g. its gradient): the layout stores
+        the (in, out) weight and then the bias, so ``[x, 1] @ block`` is the layer."""
+        flat = self.flat if flat is None else flat
+        return [flat[:, start:start + (fan_in + 1) * fan_out].view(self.copies, fan_in + 1, fan_out)
+                for start, fan_in, fan_out in self.layers]
+
     def weights(self) -> list[tuple[torch.Tensor, torch.Tensor]]:
         """(weight (copies, in, out), bias (copies, 1, out)) per layer, as views of the flat rows."""
-        out = []
-        for start, fan_in, fan_out in self.layers:
-            end = start + fan_in * fan_out
-            out.append((self.flat[:, start:end].view(self.copies, fan_in, fan_out),
-                        self.flat[:, end:end + fan_out].view(self.copies, 1, fan_out)))
-        return out
+        return [(block[:, :-1], block[:, -1:]) for block in self.blocks()]
 
     def detached_weights(self) -> list[tuple[torch.Tensor, torch.Tensor]]:
         """:meth:`weights` outside autograd, made once: views follow the in-place updates of the
@@ -261,7 +264,7 @@ class RobotAgents(nn.Module):
 
     def act(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """A sampled action and its log-probability, each (N, M). Action-major inside: a softmax and
-        a cumulative sum over 5 numbers on a leading axis cost a third of those over the last."""
+        a cumulative sum over 5 numbers on a leading axis cost under half of those over the last."""
         logits = self._run(self.actor, x, self.actor.detached_weights())
         log_probs = logits.transpose(1, 2).log_softmax(1)  # (N, A, M)
         action = sample_actions(log_probs, dim=1)

@@ -12,7 +12,7 @@ as one forward and one backward pass whose every step is written below:
   form (below), so the backward is three matmuls per layer (weights, biases,
   inputs) and one in-place ``tanh_backward`` per hidden layer, with no graph.
 
-Measured on the Figure 2 sizes it is ~1.25x autograd's update (README, Speed).
+Measured on the Figure 2 sizes it is 1.3-1.5x autograd's update (README, Speed).
 
 The gradients are written into ``actor.flat.grad`` and ``critic.flat.grad``,
 exactly where ``loss.backward()`` would put them; a test checks them against
@@ -52,14 +52,6 @@ class LossCoefs:
     norm_adv: bool
 
 
-def _blocks(net, flat: torch.Tensor) -> list[torch.Tensor]:
-    """Each layer's weight with its bias as the last row, (C, in + 1, out), as views of ``flat``
-    (a StackedMLP's flat parameter or its gradient): the flat layout stores the (in, out) weight and
-    then the bias, so ``[x, 1] @ block`` is the layer."""
-    return [flat[:, start:start + (fan_in + 1) * fan_out].view(net.copies, fan_in + 1, fan_out)
-            for start, fan_in, fan_out in net.layers]
-
-
 @torch.no_grad()
 def ppo_loss_backward(agents, obs: torch.Tensor, action: torch.Tensor, old_logp: torch.Tensor,
                       adv: torch.Tensor, returns: torch.Tensor, old_value: torch.Tensor,
@@ -75,8 +67,8 @@ def ppo_loss_backward(agents, obs: torch.Tensor, action: torch.Tensor, old_logp:
     n, m, d = obs.shape
     actor, critic = agents.actor, agents.critic
     c, hidden, num_actions = actor.copies, actor.layers[1][1], actor.layers[2][2]
-    a1, a2, a3 = _blocks(actor, actor.flat)
-    c1, c2, c3 = _blocks(critic, critic.flat)
+    a1, a2, a3 = actor.blocks()
+    c1, c2, c3 = critic.blocks()
 
     # ---- forward. Actor and critic are one stack of 2C MLPs: copies [0, C) the actors, [C, 2C) the
     # critics. The first layer's bias rides in its matmul as a last input of 1. The critics' output
@@ -89,7 +81,7 @@ def ppo_loss_backward(agents, obs: torch.Tensor, action: torch.Tensor, old_logp:
     h2 = torch.baddbmm(w2[:, hidden:], h1, w2[:, :hidden]).tanh_()
     out = torch.baddbmm(w3[:, hidden:], h2, w3[:, :hidden])  # (2C, S, A)
     # The loss works action-major (N, A, M): a softmax over 5 contiguous numbers per sample is
-    # ~15x slower than one over the leading axis.
+    # ~19x slower than one over the leading axis at these sizes.
     logits = out[:c].reshape(n, m, num_actions).transpose(1, 2).contiguous()
     value = out[c:, :, 0].reshape(n, m)
 
@@ -140,7 +132,7 @@ def ppo_loss_backward(agents, obs: torch.Tensor, action: torch.Tensor, old_logp:
     g1 = torch.bmm(x.transpose(1, 2), d_z1)
     a_grad = actor.flat.grad if actor.flat.grad is not None else torch.zeros_like(actor.flat)
     c_grad = critic.flat.grad if critic.flat.grad is not None else torch.zeros_like(critic.flat)
-    (ga1, ga2, ga3), (gc1, gc2, gc3) = _blocks(actor, a_grad), _blocks(critic, c_grad)
+    (ga1, ga2, ga3), (gc1, gc2, gc3) = actor.blocks(a_grad), critic.blocks(c_grad)
     for dst, src in ((ga1, g1[:c]), (gc1, g1[c:]), (ga2, g2[:c]), (gc2, g2[c:]), (ga3, g3[:c]),
                      (gc3, g3[c:, :, :1])):
         dst.copy_(src)
