@@ -70,6 +70,31 @@ SCREEN = Experiment(
     notes=("The screen of issue 26's experiment A: every (d, b/c) with the real control at 2 seeds, the first "
            "2 M steps of the 5 M schedule that the full experiment's runs continue.",))
 
+def _control_compare(conditions) -> tuple:
+    pairs = tuple((label(d, r, "real"), label(d, r, other)) for d, r in conditions for other in ("hidden", "shuffled"))
+    return (Compare(pairs, HELP_METRICS),
+            Against(tuple(label(d, r, c) for d, r in conditions for c in CONTROLS), "learner_help_rate", "random_play"))
+
+
+# ---------------------------------------------------------------------------
+# A's controls at screen scale: the one condition at d <= 1 where the screen's learners kept helping
+# ---------------------------------------------------------------------------
+CONTROLS_CONDITION = (1, 10)
+"""(d, b/c) of the control screen: of the screen's d <= 1 conditions only d = 1, b/c = 10 kept any help at
+2 M steps (0.07 per opportunity on both seeds; every other one fell to 0), so its controls are screened at
+the screen's budget before 5 seeds are spent (the 2 cores could not hold experiment A's 5 seeds this round)."""
+CONTROLS_SCREEN = Experiment(
+    name="reciprocity_controls",
+    about="Reciprocity controls at d = 1, b/c = 10: real, hidden and shuffled reputations",
+    arms=tuple(arm(*CONTROLS_CONDITION, c) for c in CONTROLS), seeds=2, steps=SCHEDULE, stop_at=2_000_000,
+    folder="reciprocity", compare=_control_compare((CONTROLS_CONDITION,)), extra="standing",
+    figures=(Figure("reciprocity_controls.png", metric="learner_help_rate", smooth=5, references=False,
+                    ylabel="learners' help per opportunity"),
+             Figure("reciprocity_controls_premium.png", metric="received_premium", smooth=5, references=False,
+                    ylabel="help received per period, good minus bad (piles)")),
+    notes=("Experiment A's controls screened at 2 seeds and the screen's budget (the first 2 M steps of the 5 M "
+           "schedule); the real arm's runs are the screen's.",))
+
 # ---------------------------------------------------------------------------
 # A. Emergence: 5 seeds, all three controls, where the screen showed help and at one point below it
 # ---------------------------------------------------------------------------
@@ -77,12 +102,6 @@ EMERGENCE_CONDITIONS = ((1, 5), (1, 10), (0, 10))
 """(d, b/c) chosen from the screen (docs/results.md says why), before these runs."""
 BEST = (1, 5)
 """The condition of A that B, C and D build on: the goal's (d = 1 of 8, b/c = 5)."""
-
-
-def _control_compare(conditions) -> tuple:
-    pairs = tuple((label(d, r, "real"), label(d, r, other)) for d, r in conditions for other in ("hidden", "shuffled"))
-    return (Compare(pairs, HELP_METRICS),
-            Against(tuple(label(d, r, c) for d, r in conditions for c in CONTROLS), "learner_help_rate", "random_play"))
 
 
 EMERGENCE = Experiment(
@@ -175,4 +194,4 @@ LLM_SPEC = Experiment(
     figures=(Figure("reciprocity_llm.png", metric="learner_help_rate", smooth=5, references=False,
                     ylabel="learners' help per opportunity"),))
 
-RECIPROCITY_SPECS = (SCREEN, EMERGENCE, DEFECTOR_SPEC, STABILITY, NORMS_SPEC, LLM_SPEC)
+RECIPROCITY_SPECS = (SCREEN, CONTROLS_SCREEN, EMERGENCE, DEFECTOR_SPEC, STABILITY, NORMS_SPEC, LLM_SPEC)
