@@ -29,7 +29,7 @@ def said(c: dict | None, digits: int = 3) -> str:
 def budget_of(s: dict) -> str:
     b = s.get("budget", {})
     b = b.get("main", b)
-    steps = b.get("steps_per_run") or b.get("total_steps")
+    steps = b.get("stop_at") or b.get("steps_per_run") or b.get("total_steps")  # a screen stops before its schedule ends
     return f"{b.get('seeds', '?')} seeds x {steps / 1e6:g} M" if steps else f"{b.get('seeds', '?')} seeds"
 
 
@@ -73,6 +73,23 @@ def _headline_rows(found: dict[str, dict]) -> list[list[str]]:
         rows.append(["Learning exploiters (targeted)", budget_of(s),
                      "exploiters' return, stern judging - willis: " + "; ".join(cells),
                      "[results](docs/results.md#learning-exploiters)"])
+    if "reciprocity_screen" in found:
+        s = found["reciprocity_screen"]
+        by_d: dict[str, list[str]] = {}
+        for label, r in s["arms"].items():
+            d, ratio, _ = label.split(", ")
+            by_d.setdefault(d, []).append(f"{ratio} {ci(r['learner_help_rate'])}")
+        rows.append(["Own-reward learners among d discriminators (screen, real reputations)", budget_of(s),
+                     "learners' help per opportunity: " + "; ".join(f"{d}: " + ", ".join(v) for d, v in by_d.items()),
+                     "[results](docs/results.md#indirect-reciprocity-with-own-rewards)"])
+    if "reciprocity_controls" in found:
+        s = found["reciprocity_controls"]
+        real, = [a for a in s["arms"] if a.endswith("real")]
+        cond = real.rsplit(", ", 1)[0]
+        rows.append([f"Controls of own-reward learners ({cond})", budget_of(s),
+                     f"help per opportunity, real - hidden {said(find(s, real, cond + ', hidden', 'learner_help_rate'))}; "
+                     f"real - shuffled {said(find(s, real, cond + ', shuffled', 'learner_help_rate'))}",
+                     "[results](docs/results.md#indirect-reciprocity-with-own-rewards)"])
     if "freeriders" in found:
         s = found["freeriders"]
         cells = [f"k = {k}: {said(find(s, f'willis, k={k}', f'reputation, k={k}', 'learner_return'))}"

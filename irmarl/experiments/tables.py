@@ -254,7 +254,19 @@ def reciprocity(s: dict) -> dict[str, str]:
                      ci(r.get("standing_premium")), ci(r.get("received_premium")), ci(r.get("learner_good_share")),
                      _stopped(r)])
     name = s["experiment"]
-    return {name: markdown_table(RECIPROCITY_HEADER, rows), f"{name}_comparisons": comparisons(s)}
+    return {name: markdown_table(RECIPROCITY_HEADER, rows), f"{name}_comparisons": comparisons(s),
+            f"{name}_windows": _standing_windows(s)}
+
+
+def _standing_windows(s: dict) -> str:
+    """Each arm's help, share judged good and premium in help received, window by window of training."""
+    rows = []
+    for label, r in s["arms"].items():
+        for window, w in r.get("standing_over_training", {}).items():
+            rows.append([label, window, ci(w["learner_help_rate"]), ci(w["learner_good_share"]),
+                         ci(w["received_premium"]), ci(w["discriminator_helps"])])
+    return markdown_table(["arm", "steps", "help per opportunity", "learners judged good",
+                           "premium in help received (piles)", "discriminators' helps per episode"], rows)
 
 
 PRINTERS: dict[str, Callable[[dict], dict[str, str]]] = {
@@ -262,7 +274,8 @@ PRINTERS: dict[str, Callable[[dict], dict[str, str]]] = {
     "selfishness_threshold": selfishness_threshold,
     "ssh": stag_hunt, "ssh_dilemma": stag_hunt, "phase": phase, "scale": scale, "finetune": finetune,
     "targeted": targeted, "exploiters": exploiters, "reciprocity_screen": reciprocity, "reciprocity": reciprocity,
-    "reciprocity_defector": reciprocity, "reciprocity_stability": reciprocity, "reciprocity_norms": reciprocity}
+    "reciprocity_defector": reciprocity, "reciprocity_stability": reciprocity, "reciprocity_norms": reciprocity,
+    "reciprocity_controls": reciprocity, "reciprocity_llm": reciprocity}
 
 
 def summaries(root: Path, only: Iterable[str] | None = None) -> dict[str, dict]:
