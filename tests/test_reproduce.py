@@ -154,6 +154,7 @@ def test_spec_plumbing(tmp_path, name):
         arm = summary["arms"]["d=1, b/c=5, real"]
         assert {"learner_help_rate", "standing_premium", "discriminator_return"} <= set(arm)
         assert arm["references"]["theoretical_max"] == 12.0  # its own world's (b = 5), not the first arm's
+        assert "b = 3/5/10, c = 1" in summary["regime"]  # the figures' titles name every arm's b
 
 
 def test_finetune_plumbing(tmp_path):

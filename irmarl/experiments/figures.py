@@ -6,11 +6,14 @@ bar is labelled as the 95% interval of the mean over seeds.
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 from irmarl.experiments.analysis import BAR_LABEL, interval_errors, plot_curves
 from irmarl.experiments.spec import Figure
 
+TITLE_WIDTH = 90
+"""Characters per title line: longer lines are wrapped, so a title stays inside a 7.5-inch figure."""
 REFERENCE_LINES = {"return": (("theoretical max", "theoretical_max"), ("random policy", "random_return")),
                    "taken_fraction": (("random policy", "random_taken_fraction"),)}
 
@@ -27,6 +30,7 @@ def pyplot():
 def draw(figure: Figure, groups: dict[str, list[Path]], summary: dict, path: Path, title: str) -> Path | None:
     """Draw ``figure`` from the run directories in ``groups`` (curves) or the summary's arms (points)."""
     heading = f"{figure.title}\n{title}" if figure.title else title
+    heading = "\n".join(textwrap.fill(line, TITLE_WIDTH) for line in heading.split("\n"))  # stays inside the figure
     if figure.kind == "curves":
         labels = figure.arms or tuple(groups)
         present = {k: groups[k] for k in labels if k in groups and all((p / "metrics.csv").is_file() for p in groups[k])}

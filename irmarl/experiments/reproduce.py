@@ -331,7 +331,7 @@ def summarise(spec: Experiment, out: Path, groups: dict[str, list[Path]], overri
             block["random_play"] = random_play_of(arm, overrides[arm.label])
         arms[arm.label] = block
     summary = {"experiment": spec.name, "about": spec.about, "spec": spec.to_dict(), "commit": code_commit(),
-               "quick": quick, **refs, "regime": regime(world_of(spec)),
+               "quick": quick, **refs, "regime": regime(world_of(spec), [world_of(spec, a.label).benefit for a in spec.arms]),
                "budget": {"seeds": spec.seeds, "steps_per_run": spec.until_flat.cap if spec.until_flat else spec.steps,
                           "until_flat": dataclasses.asdict(spec.until_flat) if spec.until_flat else None,
                           "stop_at": spec.stop_at,
@@ -340,13 +340,15 @@ def summarise(spec: Experiment, out: Path, groups: dict[str, list[Path]], overri
     return summary
 
 
-def regime(env) -> str:
-    """One line naming the world and its regime, for figure titles and summaries."""
+def regime(env, benefits: Sequence[float] = ()) -> str:
+    """One line naming the world and its regime, for figure titles and summaries (``benefits``: the b of
+    each arm where the arms' targeted worlds differ in it)."""
     if hasattr(env, "stag_reward"):
         return (f"stag hunt, {env.num_robots} robots, {env.num_hares} hares, {env.num_stags} stags, "
                 f"{env.height}x{env.width}")
     if env.targeted:
-        kind = f"targeted help (donation game: b = {env.benefit:g}, c = {env.cost:g})"
+        b = "/".join(f"{v:g}" for v in sorted(set(benefits))) if len(set(benefits)) > 1 else f"{env.benefit:g}"
+        kind = f"targeted help (donation game: b = {b}, c = {env.cost:g})"
     elif env.cost > env.benefit:
         kind = f"c/b = {env.cost / env.benefit:g}: public-goods regime"
     else:
