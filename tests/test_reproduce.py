@@ -91,7 +91,7 @@ PLUMBING = {
     "targeted": ["willis", "placebo", "reputation, stern_judging, mechanism b", "reputation, llm"],
     "exploiters": ["willis, k=1", "placebo, k=2", "SSG reputation, k=1"],
     "reciprocity_screen": ["d=1, b/c=5, real", "d=0, b/c=5, real"],
-    "reciprocity_controls": ["d=1, b/c=10, hidden"],
+    "reciprocity_controls": ["d=1, b/c=10, hidden", "d=2, b/c=10, shuffled"],
     "reciprocity": ["d=1, b/c=5, hidden", "d=1, b/c=5, shuffled"],
     "reciprocity_defector": None,
     "reciprocity_stability": ["d=1, b/c=5, shuffled, from willis"],

@@ -84,11 +84,12 @@ def _headline_rows(found: dict[str, dict]) -> list[list[str]]:
                      "[results](docs/results.md#indirect-reciprocity-with-own-rewards)"])
     if "reciprocity_controls" in found:
         s = found["reciprocity_controls"]
-        real, = [a for a in s["arms"] if a.endswith("real")]
-        cond = real.rsplit(", ", 1)[0]
-        rows.append([f"Controls of own-reward learners ({cond})", budget_of(s),
-                     f"help per opportunity, real - hidden {said(find(s, real, cond + ', hidden', 'learner_help_rate'))}; "
-                     f"real - shuffled {said(find(s, real, cond + ', shuffled', 'learner_help_rate'))}",
+        cells = []
+        for real in (a for a in s["arms"] if a.endswith(", real")):
+            cond = real.rsplit(", ", 1)[0]
+            cells.append(f"{cond}: real - hidden {said(find(s, real, cond + ', hidden', 'learner_help_rate'))}, "
+                         f"real - shuffled {said(find(s, real, cond + ', shuffled', 'learner_help_rate'))}")
+        rows.append(["Controls of own-reward learners", budget_of(s), "help per opportunity, " + "; ".join(cells),
                      "[results](docs/results.md#indirect-reciprocity-with-own-rewards)"])
     if "freeriders" in found:
         s = found["freeriders"]

@@ -79,17 +79,22 @@ def _control_compare(conditions) -> tuple:
 # ---------------------------------------------------------------------------
 # A's controls at screen scale: the one condition at d <= 1 where the screen's learners kept helping
 # ---------------------------------------------------------------------------
-CONTROLS_CONDITION = (1, 10)
+CONTROLS_CONDITIONS = ((1, 10), (2, 10))
 """(d, b/c) of the control screen: of the screen's d <= 1 conditions only d = 1, b/c = 10 kept any help at
-2 M steps (0.07 per opportunity on both seeds; every other one fell to 0), so its controls are screened at
-the screen's budget before 5 seeds are spent (the 2 cores could not hold experiment A's 5 seeds this round)."""
+2 M steps (0.07 per opportunity on both seeds; every other one fell to 0), and d = 2, b/c = 10 kept the
+most of all (0.08), so their controls are screened at the screen's budget before 5 seeds are spent (the 2
+cores could not hold experiment A's 5 seeds this round). d = 2 was added after d = 1's controls had run."""
 CONTROLS_SCREEN = Experiment(
     name="reciprocity_controls",
-    about="Reciprocity controls at d = 1, b/c = 10: real, hidden and shuffled reputations",
-    arms=tuple(arm(*CONTROLS_CONDITION, c) for c in CONTROLS), seeds=2, steps=SCHEDULE, stop_at=2_000_000,
-    folder="reciprocity", compare=_control_compare((CONTROLS_CONDITION,)), extra="standing",
+    about="Reciprocity controls at b/c = 10: real, hidden and shuffled reputations",
+    arms=tuple(arm(d, r, c) for d, r in CONTROLS_CONDITIONS for c in CONTROLS), seeds=2, steps=SCHEDULE,
+    stop_at=2_000_000, folder="reciprocity", compare=_control_compare(CONTROLS_CONDITIONS), extra="standing",
     figures=(Figure("reciprocity_controls.png", metric="learner_help_rate", smooth=5, references=False,
                     ylabel="learners' help per opportunity"),
+             Figure("reciprocity_controls_points.png", kind="points", metric="learner_help_rate", references=False,
+                    xs=tuple(f"d = {d}, b/c = {r}" for d, r in CONTROLS_CONDITIONS), xlabel="condition",
+                    ylabel="learners' help per opportunity (final)",
+                    series=tuple((c, tuple(label(d, r, c) for d, r in CONTROLS_CONDITIONS)) for c in CONTROLS)),
              Figure("reciprocity_controls_premium.png", metric="received_premium", smooth=5, references=False,
                     ylabel="help received per period, good minus bad (piles)")),
     notes=("Experiment A's controls screened at 2 seeds and the screen's budget (the first 2 M steps of the 5 M "
