@@ -94,8 +94,8 @@ PLUMBING = {
     "reciprocity_controls": ["d=1, b/c=10, hidden", "d=2, b/c=10, shuffled"],
     "reciprocity": ["d=1, b/c=5, hidden", "d=1, b/c=5, shuffled"],
     "reciprocity_defector": None,
-    "reciprocity_stability": ["d=1, b/c=5, shuffled, from willis"],
-    "reciprocity_norms": ["d=1, b/c=5, real, image_scoring"],
+    "reciprocity_stability": ["d=1, b/c=10, shuffled, from willis"],
+    "reciprocity_norms": ["d=2, b/c=10, real, image_scoring"],
     "targeted_flat": ["placebo"], "exploiters_flat": ["placebo, k=1"],
     "reciprocity_llm": ["d=1, b/c=5, real"],  # its LLM arm's calibrated prompt costs ~10 min of model calls here;
     # an LLM arm trains in the targeted case, and the calibrated setting is pinned in tests/test_llm_table.py
@@ -144,12 +144,12 @@ def test_spec_plumbing(tmp_path, name):
         assert set(summary["random_taken_fraction"]) == {"N=4", "N=16"}
     if name == "reciprocity_defector":
         within = {c["b"]: c for c in summary["comparisons"] if c["metric"] == "raw return"}
-        assert set(within) == {"d=1, b/c=5, real, one defector: learners",
-                               "d=1, b/c=5, real, one defector: discriminators"}
-        assert "defector_return" in summary["arms"]["d=1, b/c=5, real, one defector"]
+        assert set(within) == {"d=2, b/c=10, real, one defector: learners",
+                               "d=2, b/c=10, real, one defector: discriminators"}
+        assert "defector_return" in summary["arms"]["d=2, b/c=10, real, one defector"]
     if name == "reciprocity_stability":  # started from the Willis arm's checkpoint of the same seed
-        assert "willis, d=1, b/c=5" in summary["arms"]
-        assert "milestones" in summary["arms"]["d=1, b/c=5, shuffled, from willis"]
+        assert "willis, d=1, b/c=10" in summary["arms"]
+        assert "milestones" in summary["arms"]["d=1, b/c=10, shuffled, from willis"]
     if name == "reciprocity_screen":
         arm = summary["arms"]["d=1, b/c=5, real"]
         assert {"learner_help_rate", "standing_premium", "discriminator_return"} <= set(arm)

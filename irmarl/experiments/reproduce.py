@@ -331,7 +331,8 @@ def summarise(spec: Experiment, out: Path, groups: dict[str, list[Path]], overri
             block["random_play"] = random_play_of(arm, overrides[arm.label])
         arms[arm.label] = block
     summary = {"experiment": spec.name, "about": spec.about, "spec": spec.to_dict(), "commit": code_commit(),
-               "quick": quick, **refs, "regime": regime(world_of(spec), [world_of(spec, a.label).benefit for a in spec.arms]),
+               "quick": quick, **refs,
+               "regime": regime(world_of(spec), [getattr(world_of(spec, a.label), "benefit", 0.0) for a in spec.arms]),
                "budget": {"seeds": spec.seeds, "steps_per_run": spec.until_flat.cap if spec.until_flat else spec.steps,
                           "until_flat": dataclasses.asdict(spec.until_flat) if spec.until_flat else None,
                           "stop_at": spec.stop_at,

@@ -103,10 +103,14 @@ CONTROLS_SCREEN = Experiment(
 # ---------------------------------------------------------------------------
 # A. Emergence: 5 seeds, all three controls, where the screen showed help and at one point below it
 # ---------------------------------------------------------------------------
-EMERGENCE_CONDITIONS = ((1, 5), (1, 10), (0, 10))
-"""(d, b/c) chosen from the screen (docs/results.md says why), before these runs."""
-BEST = (1, 5)
-"""The condition of A that B, C and D build on: the goal's (d = 1 of 8, b/c = 5)."""
+EMERGENCE_CONDITIONS = ((1, 10), (2, 10), (1, 5))
+"""(d, b/c) chosen from the screen (docs/results.md says why): the two conditions where help was left at 2 M
+steps, and the goal's d = 1, b/c = 5 as the point below them, where it had fallen to 0. Not run at 5 seeds
+this round: their controls were screened at 2 seeds first (``reciprocity_controls``)."""
+BEST = (2, 10)
+"""The condition of A that B, C and D build on: the screen's most help (0.08 per opportunity at 2 M steps)."""
+LLM_CONDITION = (1, 5)
+"""Where the LLM norm's cut-off was fitted and its agreement measured (kappa 0.87 against stern judging)."""
 
 
 EMERGENCE = Experiment(
@@ -134,7 +138,7 @@ DEFECTOR = 5
 DEFECTOR_ARM = arm(*BEST, defector=DEFECTOR, extra="one defector")
 DEFECTOR_SPEC = Experiment(
     name="reciprocity_defector", about="One scripted defector among the best condition's own-reward learners",
-    arms=(DEFECTOR_ARM,), seeds=5, until_flat=UNTIL_FLAT, folder="reciprocity", extra="standing",
+    arms=(DEFECTOR_ARM,), seeds=2, steps=SCHEDULE, stop_at=2_000_000, folder="reciprocity", extra="standing",
     compare=(Within((DEFECTOR_ARM.label,), "defector_return", "learner_return", name="raw return",
                     a_name="defector", b_name="learners"),
              Within((DEFECTOR_ARM.label,), "defector_return", "discriminator_return", name="raw return",
@@ -191,11 +195,11 @@ LLM_SETTINGS = ("--norm", "llm", "--llm.decision_table", "true", "--llm.contextu
                 "--llm.permutations", "8", "--llm.threshold", "0.6052", "--llm.seed", "0")
 """The setting whose cut-off was fitted on one sample of this world's records and measured on a fresh one:
 kappa 0.87 [0.82, 0.91] against stern judging (docs/llm_reciprocity_calibrated.json)."""
-LLM_ARM = Arm(label(*BEST, "real", "llm"), CONFIG, (*world(*BEST), *LLM_SETTINGS))
+LLM_ARM = Arm(label(*LLM_CONDITION, "real", "llm"), CONFIG, (*world(*LLM_CONDITION), *LLM_SETTINGS))
 LLM_SPEC = Experiment(
     name="reciprocity_llm", about="The best condition judged by the LLM norm (SmolLM2-135M told stern judging)",
-    arms=(arm(*BEST), LLM_ARM), seeds=5, until_flat=UNTIL_FLAT, folder="reciprocity", extra="llm_standing",
-    compare=(Compare(((LLM_ARM.label, label(*BEST)),), HELP_METRICS),),
+    arms=(arm(*LLM_CONDITION), LLM_ARM), seeds=5, until_flat=UNTIL_FLAT, folder="reciprocity", extra="llm_standing",
+    compare=(Compare(((LLM_ARM.label, label(*LLM_CONDITION)),), HELP_METRICS),),
     figures=(Figure("reciprocity_llm.png", metric="learner_help_rate", smooth=5, references=False,
                     ylabel="learners' help per opportunity"),))
 
