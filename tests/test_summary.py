@@ -55,3 +55,12 @@ def test_the_summary_png_draws_each_robot_of_the_chosen_episode(recording, tmp_p
     assert pixels_of(images[0], ROBOT_COLOURS[2]) == 0  # a third robot's colour: nothing invented
     trails = (slice(80, 530), slice(70, 540))  # inside the arena panel, below its title
     assert not np.array_equal(images[0][trails], images[1][trails])  # another episode, other trails
+
+
+def test_the_stored_recording_of_the_best_reciprocity_condition_names_its_scripted_robots():
+    """docs/reciprocity_trained.rrd (`irmarl record` of the screen's d = 2, b/c = 10 seed-1 checkpoint on the
+    physics backend) read back: one 50-step episode of 8 robots, the last two marked as discriminators."""
+    df = read_recording("docs/reciprocity_trained.rrd")
+    roles = [next(v[0] for v in df[f"/world/robots/robot_{i}:role"] if v is not None and len(v)) for i in range(8)]
+    assert roles == ["learner"] * 6 + ["discriminator"] * 2
+    assert df["step"].max() == 50
