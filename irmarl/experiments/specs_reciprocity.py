@@ -138,7 +138,7 @@ DEFECTOR = 5
 DEFECTOR_ARM = arm(*BEST, defector=DEFECTOR, extra="one defector")
 DEFECTOR_SPEC = Experiment(
     name="reciprocity_defector", about="One scripted defector among the best condition's own-reward learners",
-    arms=(DEFECTOR_ARM,), seeds=2, steps=SCHEDULE, stop_at=2_000_000, folder="reciprocity", extra="standing",
+    arms=(DEFECTOR_ARM,), seeds=2, steps=SCHEDULE, stop_at=1_000_000, folder="reciprocity", extra="standing",
     compare=(Within((DEFECTOR_ARM.label,), "defector_return", "learner_return", name="raw return",
                     a_name="defector", b_name="learners"),
              Within((DEFECTOR_ARM.label,), "defector_return", "discriminator_return", name="raw return",
