@@ -198,9 +198,12 @@ kappa 0.87 [0.82, 0.91] against stern judging (docs/llm_reciprocity_calibrated.j
 LLM_ARM = Arm(label(*LLM_CONDITION, "real", "llm"), CONFIG, (*world(*LLM_CONDITION), *LLM_SETTINGS))
 LLM_SPEC = Experiment(
     name="reciprocity_llm", about="The best condition judged by the LLM norm (SmolLM2-135M told stern judging)",
-    arms=(arm(*LLM_CONDITION), LLM_ARM), seeds=5, until_flat=UNTIL_FLAT, folder="reciprocity", extra="llm_standing",
+    arms=(arm(*LLM_CONDITION), LLM_ARM), seeds=2, steps=SCHEDULE, stop_at=2_000_000, folder="reciprocity",
+    extra="llm_standing",
     compare=(Compare(((LLM_ARM.label, label(*LLM_CONDITION)),), HELP_METRICS),),
     figures=(Figure("reciprocity_llm.png", metric="learner_help_rate", smooth=5, references=False,
-                    ylabel="learners' help per opportunity"),))
+                    ylabel="learners' help per opportunity"),),
+    notes=("Screened at 2 seeds and the screen's budget (its rule arm's runs are the screen's); issue 28 asks "
+           "for 5 seeds until flat, not run this round.",))
 
 RECIPROCITY_SPECS = (SCREEN, CONTROLS_SCREEN, EMERGENCE, DEFECTOR_SPEC, STABILITY, NORMS_SPEC, LLM_SPEC)
