@@ -307,20 +307,20 @@ def fit_threshold(scores: np.ndarray, truth: np.ndarray, counted: np.ndarray | N
     over the ``counted`` robots (default all), on the grid :data:`FIT_GRID`, ties by :data:`FIT_TIES`. Also its
     agreement and good rate there, the distinct scores either side of it and the margin to the nearer one.
     Only the cut-off is chosen here: the scores are the model's."""
+    from irmarl.tools.llm_table import fit_cutoff  # the donor table's fit: one grid, one tie rule
+
     scores = np.asarray(scores, np.float64)
     counted = np.ones(scores.shape, bool) if counted is None else np.asarray(counted, bool)
     s, t = scores[counted], np.asarray(truth)[counted] >= 0.5
     u = np.unique(s)
-    candidates = np.concatenate([[u[0] - 1e-6], (u[1:] + u[:-1]) / 2, [u[-1] + 1e-6]])
-    kappas = [_kappa((s >= c).astype(np.float64), t.astype(np.float64)) for c in candidates]
-    best = max(range(len(candidates)), key=lambda i: (round(kappas[i], 12), -abs(candidates[i] - 0.5)))
-    cut = float(candidates[best])
+    cut = fit_cutoff(s, t)
     below, above = u[u < cut], u[u >= cut]
     lo = float(below.max()) if below.size else float("nan")
     hi = float(above.min()) if above.size else float("nan")
-    return {"cutoff": cut, "kappa": float(kappas[best]), "agreement": float(((s >= cut) == t).mean()),
+    return {"cutoff": cut, "kappa": float(_kappa((s >= cut).astype(np.float64), t.astype(np.float64))),
+            "agreement": float(((s >= cut) == t).mean()),
             "good_rate": float((s >= cut).mean()), "score_below": lo, "score_above": hi,
-            "margin": float(np.nanmin([cut - lo, hi - cut])), "candidates": len(candidates),
+            "margin": float(np.nanmin([cut - lo, hi - cut])), "candidates": len(u) + 1,
             "robots": int(s.size), "grid": FIT_GRID, "ties": FIT_TIES}
 
 
