@@ -23,8 +23,15 @@ def final_value(out: Path, key: str = "return", window: int = FINAL_WINDOW) -> f
 
 def curve(out: Path, key: str = "return") -> tuple[np.ndarray, np.ndarray]:
     """(environment steps, values of ``key``) of a run, one entry per iteration."""
+    steps, series = curves(out, (key,))
+    return steps, series[key]
+
+
+def curves(out: Path, keys: Sequence[str]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """(environment steps, {key: values}) of a run from one read of its metrics file."""
     rows = read_metrics(Path(out) / METRICS)
-    return (np.array([r["global_step"] for r in rows]), np.array([r.get(key, math.nan) for r in rows]))
+    return (np.array([r["global_step"] for r in rows]),
+            {key: np.array([r.get(key, math.nan) for r in rows]) for key in keys})
 
 
 def smoothed(values: np.ndarray, width: int = SMOOTH) -> np.ndarray:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -111,24 +111,21 @@ MILESTONE_KEYS = ("learner_help_rate", "learner_taken_fraction", "learner_return
 def milestones(spec: Experiment, summary: dict, groups: dict[str, list[Path]], out: Path) -> dict:
     """The reciprocity stability runs: each metric of :data:`MILESTONE_KEYS` at 0.25, 0.5, 1 and 2 M steps
     (the mean of the 10 iterations that end there, per seed), so the help that survives is read at each."""
-    from irmarl.experiments.analysis import FINAL_WINDOW, curve
+    from irmarl.experiments.analysis import FINAL_WINDOW
     from irmarl.experiments.specs_reciprocity import MILESTONES
+
+    def last_before(at: int):
+        def select(steps: np.ndarray) -> np.ndarray:
+            upto = np.flatnonzero(steps <= at)
+            return upto[-FINAL_WINDOW:] if upto.size >= FINAL_WINDOW else upto[:0]
+        return select
 
     for label, runs in groups.items():
         if spec.arm(label).init_from is None:
             continue  # the Willis runs they start from
-        block = {}
-        for at in MILESTONES:
-            values = {key: [] for key in MILESTONE_KEYS}
-            for run in runs:
-                for key in MILESTONE_KEYS:
-                    steps, series = curve(run, key)
-                    upto = np.flatnonzero(steps <= at)
-                    window = series[upto[-FINAL_WINDOW:]] if upto.size >= FINAL_WINDOW else np.array([])
-                    window = window[~np.isnan(window)]
-                    values[key].append(float(window.mean()) if window.size else float("nan"))
-            block[str(at)] = {key: metric_block(v) for key, v in values.items()}
-        summary["arms"][label]["milestones"] = block
+        windows = _window_means(runs, MILESTONE_KEYS, {str(at): last_before(at) for at in MILESTONES})
+        summary["arms"][label]["milestones"] = {name: {key: metric_block(v) for key, v in values.items()}
+                                                for name, values in windows.items()}
     return {"milestones": list(MILESTONES)}
 
 
@@ -143,22 +140,32 @@ def standing(spec: Experiment, summary: dict, groups: dict[str, list[Path]], out
     of environment steps (the mean of the iterations in each window, per seed; NaN where a window saw no
     good or no bad record). Where help collapses, the final premium is undefined (nobody is good); the early
     windows show what standing paid while some still were."""
-    from irmarl.experiments.analysis import curve
-
+    selectors = {f"{lo / 1e6:g}-{hi / 1e6:g} M": (lambda steps, lo=lo, hi=hi: (steps > lo) & (steps <= hi))
+                 for lo, hi in STANDING_WINDOWS}
     for label, runs in groups.items():
-        block = {}
-        for lo, hi in STANDING_WINDOWS:
-            values = {key: [] for key in STANDING_KEYS}
-            for run in runs:
-                for key in STANDING_KEYS:
-                    steps, series = curve(run, key)
-                    window = series[(steps > lo) & (steps <= hi)]
-                    window = window[~np.isnan(window)]
-                    values[key].append(float(window.mean()) if window.size else float("nan"))
-            if any(not np.isnan(v).all() for v in values.values()):
-                block[f"{lo / 1e6:g}-{hi / 1e6:g} M"] = {key: metric_block(v) for key, v in values.items()}
-        summary["arms"][label]["standing_over_training"] = block
+        windows = _window_means(runs, STANDING_KEYS, selectors)
+        summary["arms"][label]["standing_over_training"] = {
+            name: {key: metric_block(v) for key, v in values.items()} for name, values in windows.items()
+            if any(not np.isnan(v).all() for v in values.values())}
     return {}
+
+
+def _window_means(runs: list[Path], keys: Sequence[str],
+                  selectors: dict[str, Callable[[np.ndarray], np.ndarray]]) -> dict[str, dict[str, list[float]]]:
+    """{window: {key: one value per run}}: the mean of each key over the iterations ``selectors[window]``
+    picks from the run's steps (NaN values skipped; NaN where none is left). Each metrics file is read once."""
+    from irmarl.experiments.analysis import curves
+
+    out = {name: {key: [] for key in keys} for name in selectors}
+    for run in runs:
+        steps, series = curves(run, keys)
+        for name, select in selectors.items():
+            picked = select(steps)
+            for key in keys:
+                window = series[key][picked]
+                window = window[~np.isnan(window)]
+                out[name][key].append(float(window.mean()) if window.size else float("nan"))
+    return out
 
 
 def llm_standing(spec: Experiment, summary: dict, groups: dict[str, list[Path]], out: Path) -> dict:
