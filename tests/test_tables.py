@@ -122,11 +122,13 @@ def test_reciprocity_windows_and_headline_read_the_screen_as_it_stopped():
     """A screen's budget is where it stopped (2 M of a 5 M schedule), and its standing windows print per arm."""
     window = {k: metric_block([v, v]) for k, v in (("learner_help_rate", 0.1), ("learner_good_share", 0.25),
                                                    ("received_premium", 1.3), ("discriminator_helps", 1.5))}
-    arm = {"learner_help_rate": metric_block([0.06, 0.08]), "standing_over_training": {"0-0.1 M": window}}
+    arm = {"learner_help_rate": metric_block([0.06, 0.08]), "standing_over_training": {"0-0.1 M": window},
+           "budget": {"stopped_at": [2_000_000, 2_000_000]}, "late_change": {"taken_fraction": metric_block([0.05, -0.1])}}
     s = {"experiment": "reciprocity_screen", "arms": {"d=1, b/c=10, real": arm}, "comparisons": [],
          "budget": {"seeds": 2, "steps_per_run": 5_000_000, "stop_at": 2_000_000}}
     rows = tables.reciprocity(s)["reciprocity_screen_windows"].splitlines()
     assert rows[2] == ("| d=1, b/c=10, real | 0-0.1 M | 0.100 [0.100, 0.100] | 0.250 [0.250, 0.250] "
                        "| 1.300 [1.300, 1.300] | 1.500 [1.500, 1.500] |")
+    assert tables.reciprocity(s)["reciprocity_screen"].splitlines()[2].endswith("| 2 M, not flat |")  # no until-flat
     line = tables.headline({"reciprocity_screen": s}).splitlines()[2]
     assert "| 2 seeds x 2 M |" in line and "d=1: b/c=10 0.070 [" in line

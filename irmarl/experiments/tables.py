@@ -23,6 +23,7 @@ from irmarl.experiments.analysis import markdown_table
 from irmarl.experiments.cells import (MAIN_RATIO, ci, comparisons, control_row, late, reached,  # noqa: F401
                                       steps_text)
 from irmarl.experiments.headline import budget_of, headline
+from irmarl.experiments.stats import settled
 
 # ---------------------------------------------------------------------------
 # One printer per experiment: name -> {table name: text}
@@ -240,6 +241,8 @@ def _stopped(r: dict) -> str:
     text = f"{max(stops) / 1e6:.2g} M"
     if "flat" in b:
         text += ", flat" if b["flat"] else ", not flat"
+    elif r.get("late_change", {}).get("taken_fraction"):  # a fixed-length run: flat by the same rule, from its curve
+        text += ", flat" if settled(r["late_change"]["taken_fraction"]) else ", not flat"
     return text
 
 
