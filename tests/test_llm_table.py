@@ -123,3 +123,28 @@ def test_the_stored_table_is_what_the_model_answers(backend):
         rule = run["rules"]["stern_judging"]
         assert rule["auc"] == pytest.approx(T.auc(s, truth), abs=1e-3)
         assert rule["kappa"] == pytest.approx(T.kappa(s >= table["cutoff"], truth), abs=1e-6)
+
+
+def test_a_case_scored_once_is_scored_from_its_memo(backend, tmp_path):
+    """With the response cache on, a donor case already scored costs no request, prompt or parse: the same
+    score, counted as the cache hits its requests would have been (one per order). Without the cache, every
+    record is asked again."""
+    cfg = LLMConfig(cache=True, cache_dir=str(tmp_path), permutations=2, contextual_calibration=True)
+    norm = LLMNorm(cfg, 1.0, backend=backend, context=CONTEXT)
+    twice = [RECORDS[0], RECORDS[2], RECORDS[0]]  # a case repeated within one call, too
+    first = norm.donor_scores(twice)
+    calls, hits = norm.stats()["calls"], norm.stats()["cache_hits"]
+    assert calls == 2 * 2 + 2 * len(P.CONTENT_FREE) and hits == 2  # the repeat: one hit per order
+    assert first[0] == first[2]
+    def no_request(*_, **__):
+        raise AssertionError("a memoised case built a request")
+    norm._request = no_request  # not even a lookup in the response cache
+    again = norm.donor_scores([P.DonorRecord(3, 0, 2, True, 0.0), RECORDS[0]])  # another robot, same case
+    assert again == [first[1], first[0]]
+    assert norm.stats()["calls"] == calls and norm.stats()["cache_hits"] == hits + 2 * 2
+    # a fresh norm on the same cache file asks nothing and scores the same (the memo is the cache's numbers)
+    fresh = LLMNorm(cfg, 1.0, backend=backend, context=CONTEXT)
+    assert fresh.donor_scores(twice) == first and fresh.stats()["calls"] == 0
+    uncached = LLMNorm(LLMConfig(cache=False, permutations=2), 1.0, backend=backend, context=CONTEXT)
+    uncached.donor_scores(twice)
+    assert uncached.stats()["calls"] == 2 * 3 and uncached.stats()["cache_hits"] == 0

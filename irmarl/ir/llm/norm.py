@@ -109,6 +109,7 @@ class LLMNorm(Norm):
                                             "game is not targeted")
         self._orders = P.example_orders(cfg.permutations, cfg.seed)
         self._content_free: dict[str, float] = {}  # per prompt prefix: mean content-free P(first label)
+        self._donor_memo: dict[tuple, DonorScore] = {}  # per donor case and prompt context (see donor_scores)
         self.backend = backend if backend is not None else make_backend(cfg)
         self._owns_backend = backend is None  # close() stops only what this norm started
         self.cache = ResponseCache(cfg.cache_dir if cfg.cache else "")
@@ -260,24 +261,36 @@ class LLMNorm(Norm):
         llama.cpp's prompt cache processes that prefix once per order."""
         cfg = self.cfg
         extra = {**self.context, **(extra or {})}
-        raw = np.zeros((len(self._orders), len(records)))
+        # The prompt states a record only as its question, so with the response cache on, a case already
+        # scored is scored again from its memo: the same numbers as building and hashing its prompts and
+        # parsing its cached answers (which took three quarters of an LLM run's time), counted as the cache
+        # hits those requests would have been. Without the cache every request goes to the model.
+        context = (game, num_robots, json.dumps(sorted(extra.items(), key=str), default=str))
+        keys = [(*context, r.helped_good, r.helped_bad, r.could_help_good) for r in records]
+        todo = list(dict.fromkeys(k for k in keys if k not in self._donor_memo)) if cfg.cache else keys
+        first = {k: records[keys.index(k)] for k in todo}
+        raw = np.zeros((len(self._orders), len(todo)))
         free = np.zeros(len(self._orders))
         for k, order in enumerate(self._orders):
-            for j, record in enumerate(records):
-                raw[k, j] = self._p_label(P.donor_messages(game, num_robots, record, cfg.norm_text, cfg.examples,
+            for j, key in enumerate(todo):
+                raw[k, j] = self._p_label(P.donor_messages(game, num_robots, first[key], cfg.norm_text, cfg.examples,
                                                            extra, cfg.donor_norm, cfg.label_words,
                                                            cfg.decision_table, order))
-            if cfg.contextual_calibration and records:
+            if cfg.contextual_calibration and todo:
                 free[k] = self._content_free_p(game, num_robots, extra, order)
-        out = []
-        for j in range(len(records)):
+        scored = []
+        for j in range(len(todo)):
             if cfg.contextual_calibration:
                 cal = tuple(contextual(float(p), float(c)) for p, c in zip(raw[:, j], free))
-                out.append(DonorScore(float(np.mean(cal)), tuple(float(p) for p in raw[:, j]),
-                                      tuple(float(c) for c in free), cal))
+                scored.append(DonorScore(float(np.mean(cal)), tuple(float(p) for p in raw[:, j]),
+                                         tuple(float(c) for c in free), cal))
             else:
-                out.append(DonorScore(float(np.mean(raw[:, j])), tuple(float(p) for p in raw[:, j])))
-        return out
+                scored.append(DonorScore(float(np.mean(raw[:, j])), tuple(float(p) for p in raw[:, j])))
+        if not cfg.cache:
+            return scored
+        self._donor_memo.update(zip(todo, scored))
+        self._counts["cache_hits"] += len(self._orders) * (len(keys) - len(todo))
+        return [self._donor_memo[k] for k in keys]
 
     def _p_label(self, msgs: list[dict]) -> float:
         words = P.label_words(self.cfg.label_words)
