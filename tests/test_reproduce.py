@@ -95,6 +95,7 @@ PLUMBING = {
     "reciprocity": ["d=1, b/c=5, hidden", "d=1, b/c=5, shuffled"],
     "reciprocity_defector": None,
     "reciprocity_stability": ["d=1, b/c=10, shuffled, from willis"],
+    "reciprocity_stability_screen": ["d=1, b/c=10, hidden, from willis"],
     "reciprocity_norms": ["d=2, b/c=10, real, image_scoring"],
     "targeted_flat": ["placebo"], "exploiters_flat": ["placebo, k=1"],
     "reciprocity_llm": ["d=1, b/c=5, real"],  # its LLM arm's calibrated prompt costs ~10 min of model calls here;
@@ -147,9 +148,9 @@ def test_spec_plumbing(tmp_path, name):
         assert set(within) == {"d=2, b/c=10, real, one defector: learners",
                                "d=2, b/c=10, real, one defector: discriminators"}
         assert "defector_return" in summary["arms"]["d=2, b/c=10, real, one defector"]
-    if name == "reciprocity_stability":  # started from the Willis arm's checkpoint of the same seed
+    if name.startswith("reciprocity_stability"):  # started from the Willis arm's checkpoint of the same seed
         assert "willis, d=1, b/c=10" in summary["arms"]
-        assert "milestones" in summary["arms"]["d=1, b/c=10, shuffled, from willis"]
+        assert "milestones" in summary["arms"][trained[0]]
     if name == "reciprocity_screen":
         arm = summary["arms"]["d=1, b/c=5, real"]
         assert {"learner_help_rate", "standing_premium", "discriminator_return"} <= set(arm)

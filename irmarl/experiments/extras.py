@@ -120,13 +120,15 @@ def milestones(spec: Experiment, summary: dict, groups: dict[str, list[Path]], o
             return upto[-FINAL_WINDOW:] if upto.size >= FINAL_WINDOW else upto[:0]
         return select
 
+    budget = spec.stop_at or spec.steps
+    reached = [at for at in MILESTONES if not budget or at <= budget]  # a screen stops before the last ones
     for label, runs in groups.items():
         if spec.arm(label).init_from is None:
             continue  # the Willis runs they start from
-        windows = _window_means(runs, MILESTONE_KEYS, {str(at): last_before(at) for at in MILESTONES})
+        windows = _window_means(runs, MILESTONE_KEYS, {str(at): last_before(at) for at in reached})
         summary["arms"][label]["milestones"] = {name: {key: metric_block(v) for key, v in values.items()}
                                                 for name, values in windows.items()}
-    return {"milestones": list(MILESTONES)}
+    return {"milestones": reached}
 
 
 STANDING_WINDOWS = ((0, 100_000), (100_000, 250_000), (250_000, 500_000), (500_000, 1_000_000),

@@ -176,6 +176,22 @@ STABILITY = Experiment(
                     ylabel="learners' help per opportunity"),),
     extra="milestones")
 
+STABILITY_SCREEN = Experiment(
+    name="reciprocity_stability_screen",
+    about="Willis-trained learners switched to their own reward at d = 1: real, hidden and shuffled reputations",
+    arms=(_willis(1), *[_switched(1, c) for c in CONTROLS]), seeds=2, steps=2_000_000, stop_at=WILLIS_STEPS,
+    folder="reciprocity_stability",
+    compare=(Compare(tuple((_switched(1, "real").label, _switched(1, o).label) for o in ("hidden", "shuffled")),
+                     HELP_METRICS),
+             Against(tuple(_switched(1, c).label for c in CONTROLS), "learner_help_rate", "random_play")),
+    figures=(Figure("reciprocity_stability_screen.png", arms=tuple(_switched(1, c).label for c in CONTROLS),
+                    metric="learner_help_rate", smooth=5, references=False,
+                    ylabel="learners' help per opportunity"),),
+    extra="milestones",
+    notes=("The screen of issue 26's experiment B at 2 seeds: d = 1 only (the discriminator is what could make "
+           "standing pay), the first 1 M steps of the 2 M schedule after 1 M steps of Willis sharing; the "
+           "5-seed experiment (reciprocity_stability) continues these runs. d = 0 was left out for the 2 cores.",))
+
 # ---------------------------------------------------------------------------
 # D. The best condition under the other norms
 # ---------------------------------------------------------------------------
@@ -206,4 +222,5 @@ LLM_SPEC = Experiment(
     notes=("Screened at 2 seeds and the screen's budget (its rule arm's runs are the screen's); issue 28 asks "
            "for 5 seeds until flat, not run this round.",))
 
-RECIPROCITY_SPECS = (SCREEN, CONTROLS_SCREEN, EMERGENCE, DEFECTOR_SPEC, STABILITY, NORMS_SPEC, LLM_SPEC)
+RECIPROCITY_SPECS = (SCREEN, CONTROLS_SCREEN, EMERGENCE, DEFECTOR_SPEC, STABILITY_SCREEN, STABILITY, NORMS_SPEC,
+                     LLM_SPEC)
