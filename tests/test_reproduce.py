@@ -98,8 +98,9 @@ PLUMBING = {
     "reciprocity_stability_screen": ["d=1, b/c=10, hidden, from willis"],
     "reciprocity_norms": ["d=2, b/c=10, real, image_scoring"],
     "targeted_flat": ["placebo"], "exploiters_flat": ["placebo, k=1"],
-    "reciprocity_llm": ["d=1, b/c=5, real"],  # its LLM arm's calibrated prompt costs ~10 min of model calls here;
-    # an LLM arm trains in the targeted case, and the calibrated setting is pinned in tests/test_llm_table.py
+    # an LLM arm's calibrated prompt costs ~10 min of model calls here; an LLM arm trains in the targeted case,
+    # and the calibrated setting is pinned in tests/test_llm_table.py
+    "reciprocity_llm": ["d=1, b/c=5, real"], "reciprocity_llm_screen": ["d=1, b/c=5, real"],
 }
 
 

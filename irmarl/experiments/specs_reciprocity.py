@@ -212,15 +212,21 @@ LLM_SETTINGS = ("--norm", "llm", "--llm.decision_table", "true", "--llm.contextu
 """The setting whose cut-off was fitted on one sample of this world's records and measured on a fresh one:
 kappa 0.87 [0.82, 0.91] against stern judging (docs/llm_reciprocity_calibrated.json)."""
 LLM_ARM = Arm(label(*LLM_CONDITION, "real", "llm"), CONFIG, (*world(*LLM_CONDITION), *LLM_SETTINGS))
-LLM_SPEC = Experiment(
-    name="reciprocity_llm", about="The best condition judged by the LLM norm (SmolLM2-135M told stern judging)",
-    arms=(arm(*LLM_CONDITION), LLM_ARM), seeds=2, steps=SCHEDULE, stop_at=2_000_000, folder="reciprocity",
-    extra="llm_standing",
-    compare=(Compare(((LLM_ARM.label, label(*LLM_CONDITION)),), HELP_METRICS),),
-    figures=(Figure("reciprocity_llm.png", metric="learner_help_rate", smooth=5, references=False,
-                    ylabel="learners' help per opportunity"),),
-    notes=("Screened at 2 seeds and the screen's budget (its rule arm's runs are the screen's); issue 28 asks "
-           "for 5 seeds until flat, not run this round.",))
+def _llm_experiment(name: str, seeds: int, notes: str) -> Experiment:
+    return Experiment(
+        name=name, about="The goal's condition judged by the LLM norm (SmolLM2-135M told stern judging) and by the rule",
+        arms=(arm(*LLM_CONDITION), LLM_ARM), seeds=seeds, steps=SCHEDULE, stop_at=2_000_000, folder="reciprocity",
+        extra="llm_standing",
+        compare=(Compare(((LLM_ARM.label, label(*LLM_CONDITION)),), HELP_METRICS),),
+        figures=(Figure(f"{name}.png", metric="learner_help_rate", smooth=5, references=False,
+                        ylabel="learners' help per opportunity"),),
+        notes=(notes,))
+
+
+LLM_SCREEN = _llm_experiment("reciprocity_llm_screen", 2, "Screened at 2 seeds and the screen's budget (its rule "
+                             "arm's runs are the screen's).")
+LLM_SPEC = _llm_experiment("reciprocity_llm", 5, "5 seeds at the screen's budget, because the screen showed the LLM "
+                           "arm above the rule arm; seeds 1 and 2 are the screen's runs. Until flat was not run.")
 
 RECIPROCITY_SPECS = (SCREEN, CONTROLS_SCREEN, EMERGENCE, DEFECTOR_SPEC, STABILITY_SCREEN, STABILITY, NORMS_SPEC,
-                     LLM_SPEC)
+                     LLM_SCREEN, LLM_SPEC)

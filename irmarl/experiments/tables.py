@@ -257,8 +257,31 @@ def reciprocity(s: dict) -> dict[str, str]:
                      ci(r.get("standing_premium")), ci(r.get("received_premium")), ci(r.get("learner_good_share")),
                      _stopped(r)])
     name = s["experiment"]
-    return {name: markdown_table(RECIPROCITY_HEADER, rows), f"{name}_comparisons": comparisons(s),
-            f"{name}_windows": _standing_windows(s)}
+    out = {name: markdown_table(RECIPROCITY_HEADER, rows), f"{name}_comparisons": comparisons(s),
+           f"{name}_windows": _standing_windows(s)}
+    if any("milestones" in r for r in s["arms"].values()):
+        out[f"{name}_milestones"] = _milestones(s)
+    if any("llm" in r for r in s["arms"].values()):
+        out[f"{name}_llm"] = _llm_counters(s)
+    return out
+
+
+def _milestones(s: dict) -> str:
+    """The stability runs' help, share of the piles, raw return and premium in help received at each milestone."""
+    rows = [[label, f"{int(at) / 1e6:g} M", ci(m["learner_help_rate"]), ci(m["learner_taken_fraction"]),
+             ci(m["learner_return"]), ci(m["received_premium"])]
+            for label, r in s["arms"].items() for at, m in r.get("milestones", {}).items()]
+    return markdown_table(["arm", "steps after the switch", "help per opportunity", "learners' share of the piles",
+                           "learners' raw return", "premium in help received (piles)"], rows)
+
+
+def _llm_counters(s: dict) -> str:
+    """The LLM arms' model calls, cache hits and fallbacks per run (counted since the run last started)."""
+    keys = ("calls", "cache_hits", "fallbacks", "model_evaluations", "latency_mean_s")
+    rows = [[label, *(", ".join(f"{v:g}" for v in r["llm"][k]["per_seed"]) for k in keys)]
+            for label, r in s["arms"].items() if "llm" in r]
+    return markdown_table(["arm", "model calls", "cache hits", "fallbacks", "records judged by the model", "mean latency (s)"],
+                          rows)
 
 
 def _standing_windows(s: dict) -> str:
@@ -278,7 +301,8 @@ PRINTERS: dict[str, Callable[[dict], dict[str, str]]] = {
     "ssh": stag_hunt, "ssh_dilemma": stag_hunt, "phase": phase, "scale": scale, "finetune": finetune,
     "targeted": targeted, "exploiters": exploiters, "reciprocity_screen": reciprocity, "reciprocity": reciprocity,
     "reciprocity_defector": reciprocity, "reciprocity_stability": reciprocity, "reciprocity_norms": reciprocity,
-    "reciprocity_controls": reciprocity, "reciprocity_llm": reciprocity}
+    "reciprocity_controls": reciprocity, "reciprocity_llm": reciprocity, "reciprocity_llm_screen": reciprocity,
+    "reciprocity_stability_screen": reciprocity}
 
 
 def summaries(root: Path, only: Iterable[str] | None = None) -> dict[str, dict]:
