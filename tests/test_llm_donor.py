@@ -191,3 +191,31 @@ def test_summarise_recomputes_every_metric_from_stored_scores():
     assert res["runs"][0]["rules"]["stern_judging"]["kappa"] < 0.3
     assert T.fit_cutoff(np.array([0.1, 0.2, 0.3]), np.array([0, 1, 1], bool), np.array([1, 0, 1])) == \
         pytest.approx(0.2)  # the middle case weighs nothing: the cut-off lies midway between the others
+
+
+def test_a_donor_case_reads_back_from_its_question():
+    from irmarl.ir.llm.agreement import donor_case
+    for r in CASES:
+        assert donor_case(f"score=0.50 (P(yes) 0.40 over 8 order(s)); {P.donor_question(r)}") == \
+            (r.helped_good, r.helped_bad, r.could_help_good)
+    assert donor_case("could help nobody: keeps its reputation") is None
+
+
+def test_a_runs_agreement_with_the_rule_by_hand(tmp_path):
+    """Two logged records: 4 donors and a robot that could help nobody. Under stern judging at the cut-off
+    0.6 the model agrees on 3 of 4 (it calls the help to a bad owner good); kappa by hand:
+    po = 3/4, pa = 3/4 (model good), pb = 2/4 (rule good), pe = 3/8 + 1/8 = 1/2, kappa = (3/4 - 1/2) / (1/2)."""
+    import json
+
+    from irmarl.ir.llm.agreement import run_agreement
+    q = lambda g, b, c: f"score=x; {P.donor_question(P.DonorRecord(0, g, b, c, 1.0))}"  # noqa: E731
+    rows = [{"iteration": 1, "reasons": [q(1, 0, True), q(0, 0, True), "could help nobody: keeps its reputation"],
+             "scores": [0.9, 0.2, 1.0], "source": "llm"},
+            {"iteration": 2, "reasons": [q(0, 1, True), q(1, 0, True)], "scores": [0.7, 0.9], "source": "cache"}]
+    path = tmp_path / "llm_reasons.jsonl"
+    path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    out = run_agreement(path, threshold=0.6)
+    assert out["donors"] == 4 and out["agreement"] == 0.75 and out["kappa"] == pytest.approx(0.5)
+    assert out["disagreements"] == [{"helped_good": 0, "helped_bad": 1, "could_help_good": True, "donors": 1,
+                                     "score": 0.7, "model": "good"}]
+    assert run_agreement(path, threshold=0.6, norm="image_scoring")["agreement"] == 1.0

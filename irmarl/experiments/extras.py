@@ -64,12 +64,28 @@ def scale(spec: Experiment, summary: dict, groups: dict[str, list[Path]], out: P
 
 
 def llm_counters(spec: Experiment, summary: dict, groups: dict[str, list[Path]], out: Path) -> dict:
-    """The LLM arm's model calls, cache hits and fallbacks (totals since the start: their last value)."""
+    """The LLM arm's model calls, cache hits and fallbacks (totals since the run last started: their last
+    value), and in the targeted game its verdicts on the donors of the run's logged records against the
+    rule it was told (:func:`irmarl.ir.llm.agreement.run_agreement`)."""
+    import tomllib
+
+    from irmarl.ir.llm.agreement import run_agreement
+    from irmarl.training.runs import REASONS
+
     for label, runs in groups.items():
         if "--norm" in spec.arm(label).overrides and "llm" in spec.arm(label).overrides:
-            summary["arms"][label]["llm"] = {
+            block = summary["arms"][label]["llm"] = {
                 k: metric_block([final_value(r, f"llm_{k}", window=1) for r in runs])
                 for k in ("calls", "cache_hits", "fallbacks", "model_evaluations", "latency_mean_s")}
+            agreement = []
+            for run in runs:
+                llm = tomllib.loads((run / "config.toml").read_text())["llm"]
+                if (run / REASONS).is_file():
+                    agreement.append(run_agreement(run / REASONS, llm["threshold"], llm["donor_norm"]))
+            if agreement and all(a["donors"] for a in agreement):
+                block["agreement_in_training"] = {
+                    "rule": agreement[0]["rule"], "per_run": agreement,
+                    **{k: metric_block([a[k] for a in agreement]) for k in ("agreement", "kappa")}}
     return {}
 
 

@@ -278,10 +278,15 @@ def _milestones(s: dict) -> str:
 def _llm_counters(s: dict) -> str:
     """The LLM arms' model calls, cache hits and fallbacks per run (counted since the run last started)."""
     keys = ("calls", "cache_hits", "fallbacks", "model_evaluations", "latency_mean_s")
-    rows = [[label, *(", ".join(f"{v:g}" for v in r["llm"][k]["per_seed"]) for k in keys)]
-            for label, r in s["arms"].items() if "llm" in r]
-    return markdown_table(["arm", "model calls", "cache hits", "fallbacks", "records judged by the model", "mean latency (s)"],
-                          rows)
+    rows = []
+    for label, r in s["arms"].items():
+        if "llm" not in r:
+            continue
+        agree = r["llm"].get("agreement_in_training", {})
+        rows.append([label, *(", ".join(f"{v:g}" for v in r["llm"][k]["per_seed"]) for k in keys),
+                     agree.get("rule", "-"), ci(agree.get("agreement")), ci(agree.get("kappa"))])
+    return markdown_table(["arm", "model calls", "cache hits", "fallbacks", "records judged by the model",
+                           "mean latency (s)", "rule told", "agreement with it in training", "kappa"], rows)
 
 
 def _standing_windows(s: dict) -> str:

@@ -50,6 +50,7 @@ from typing import Any
 import numpy as np
 
 from irmarl.ir.llm import prompt as P
+from irmarl.ir.llm.agreement import kappa
 from irmarl.ir.llm.config import LLMConfig
 from irmarl.ir.llm.backends import Backend
 from irmarl.ir.llm.norm import LLMNorm, make_backend
@@ -122,17 +123,6 @@ def record_weights(cases: list[P.DonorRecord], records: int = 400, seed: int = 0
                 w[index[k]] += 1
                 n += 1
     return w
-
-
-def kappa(pred: np.ndarray, truth: np.ndarray, weights: np.ndarray | None = None) -> float:
-    """Cohen's kappa of two binary verdicts (weighted counts); 0 when either is constant and they differ."""
-    pred, truth = np.asarray(pred, bool), np.asarray(truth, bool)
-    w = np.ones(pred.shape) if weights is None else np.asarray(weights, float)
-    total = w.sum()
-    po = w[pred == truth].sum() / total
-    pa, pb = w[pred].sum() / total, w[truth].sum() / total
-    pe = pa * pb + (1 - pa) * (1 - pb)
-    return float((po - pe) / (1 - pe)) if pe < 1 else 1.0
 
 
 def auc(scores: np.ndarray, truth: np.ndarray, weights: np.ndarray | None = None) -> float:
