@@ -91,6 +91,24 @@ def _headline_rows(found: dict[str, dict]) -> list[list[str]]:
                          f"real - shuffled {said(find(s, real, cond + ', shuffled', 'learner_help_rate'))}")
         rows.append(["Controls of own-reward learners", budget_of(s), "help per opportunity, " + "; ".join(cells),
                      "[results](docs/results.md#indirect-reciprocity-with-own-rewards)"])
+    if "reciprocity_stability_screen" in found:
+        s = found["reciprocity_stability_screen"]
+        real = next(a for a in s["arms"] if a.endswith("real, from willis"))
+        cells = [f"real - {c} {said(find(s, real, real.replace('real', c), 'learner_help_rate'))}"
+                 for c in ("hidden", "shuffled")]
+        rows.append(["Willis-trained learners switched to their own reward (B, screen, d = 1, b/c = 10)", budget_of(s),
+                     f"help per opportunity after the switch: real {ci(s['arms'][real]['learner_help_rate'])}; "
+                     + ", ".join(cells), "[results](docs/results.md#indirect-reciprocity-with-own-rewards)"])
+    for name in ("reciprocity_llm", "reciprocity_llm_screen"):  # the 5 seeds when they are in, else the screen
+        if name in found:
+            s = found[name]
+            llm, rule = (a["label"] for a in reversed(s["spec"]["arms"]))
+            agree = s["arms"][llm].get("llm", {}).get("agreement_in_training", {})
+            rows.append(["The LLM norm as the judge (d = 1, b/c = 5, own-reward learners)", budget_of(s),
+                         f"help per opportunity, LLM - rule {said(find(s, llm, rule, 'learner_help_rate'))}; "
+                         f"kappa against stern judging in training {ci(agree.get('kappa'))}",
+                         "[results](docs/results.md#indirect-reciprocity-with-own-rewards)"])
+            break
     if "freeriders" in found:
         s = found["freeriders"]
         cells = [f"k = {k}: {said(find(s, f'willis, k={k}', f'reputation, k={k}', 'learner_return'))}"

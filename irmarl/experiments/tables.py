@@ -257,8 +257,9 @@ def reciprocity(s: dict) -> dict[str, str]:
                      ci(r.get("standing_premium")), ci(r.get("received_premium")), ci(r.get("learner_good_share")),
                      _stopped(r)])
     name = s["experiment"]
-    out = {name: markdown_table(RECIPROCITY_HEADER, rows), f"{name}_comparisons": comparisons(s),
-           f"{name}_windows": _standing_windows(s)}
+    out = {name: markdown_table(RECIPROCITY_HEADER, rows), f"{name}_comparisons": comparisons(s)}
+    if any(r.get("standing_over_training") for r in s["arms"].values()):
+        out[f"{name}_windows"] = _standing_windows(s)
     if any("milestones" in r for r in s["arms"].values()):
         out[f"{name}_milestones"] = _milestones(s)
     if any("llm" in r for r in s["arms"].values()):
