@@ -204,6 +204,16 @@ NORMS_SPEC = Experiment(
     figures=(Figure("reciprocity_norms.png", metric="learner_help_rate", smooth=5, references=False,
                     ylabel="learners' help per opportunity"),))
 
+NORMS_SCREEN = Experiment(
+    name="reciprocity_norms_screen", about="The best condition under stern judging, simple standing and image scoring",
+    arms=NORM_ARMS, seeds=2, steps=SCHEDULE, stop_at=2_000_000, folder="reciprocity", extra="standing",
+    compare=(Compare(tuple((NORM_ARMS[0].label, a.label) for a in NORM_ARMS[1:]), HELP_METRICS),
+             Against(tuple(a.label for a in NORM_ARMS), "learner_help_rate", "random_play")),
+    figures=(Figure("reciprocity_norms_screen.png", metric="learner_help_rate", smooth=5, references=False,
+                    ylabel="learners' help per opportunity"),),
+    notes=("The screen of issue 26's experiment D at 2 seeds and the screen's budget (the first 2 M steps of "
+           "the 5 M schedule); its stern-judging arm's runs are the screen's.",))
+
 # ---------------------------------------------------------------------------
 # The LLM norm where it agrees (issue 28): the best condition judged by SmolLM2-135M told stern judging
 # ---------------------------------------------------------------------------
@@ -228,5 +238,5 @@ LLM_SCREEN = _llm_experiment("reciprocity_llm_screen", 2, "Screened at 2 seeds a
 LLM_SPEC = _llm_experiment("reciprocity_llm", 5, "5 seeds at the screen's budget, because the screen showed the LLM "
                            "arm above the rule arm; seeds 1 and 2 are the screen's runs. Until flat was not run.")
 
-RECIPROCITY_SPECS = (SCREEN, CONTROLS_SCREEN, EMERGENCE, DEFECTOR_SPEC, STABILITY_SCREEN, STABILITY, NORMS_SPEC,
-                     LLM_SCREEN, LLM_SPEC)
+RECIPROCITY_SPECS = (SCREEN, CONTROLS_SCREEN, EMERGENCE, DEFECTOR_SPEC, STABILITY_SCREEN, STABILITY, NORMS_SCREEN,
+                     NORMS_SPEC, LLM_SCREEN, LLM_SPEC)
