@@ -98,6 +98,7 @@ PLUMBING = {
     "reciprocity_stability_screen": ["d=1, b/c=10, hidden, from willis"],
     "reciprocity_norms": ["d=2, b/c=10, real, image_scoring"],
     "reciprocity_norms_screen": ["d=2, b/c=10, real, simple_standing"],
+    "reciprocity_norms_controls": ["d=2, b/c=10, real, simple_standing", "d=2, b/c=10, shuffled, simple_standing"],
     "targeted_flat": ["placebo"], "exploiters_flat": ["placebo, k=1"],
     # an LLM arm's calibrated prompt costs ~10 min of model calls here; an LLM arm trains in the targeted case,
     # and the calibrated setting is pinned in tests/test_llm_table.py

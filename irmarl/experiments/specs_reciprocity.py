@@ -214,6 +214,20 @@ NORMS_SCREEN = Experiment(
     notes=("The screen of issue 26's experiment D at 2 seeds and the screen's budget (the first 2 M steps of "
            "the 5 M schedule); its stern-judging arm's runs are the screen's.",))
 
+NORMS_CONTROLS_NORM = "simple_standing"
+"""The norm of D's screen whose learners kept help above random play's, so its controls are screened next."""
+NORMS_CONTROLS = Experiment(
+    name="reciprocity_norms_controls",
+    about="The best condition under simple standing: real, shuffled and hidden reputations",
+    arms=tuple(arm(*BEST, c, norm=NORMS_CONTROLS_NORM, extra=NORMS_CONTROLS_NORM) for c in ("real", "shuffled", "hidden")),
+    seeds=2, steps=SCHEDULE, stop_at=2_000_000, folder="reciprocity", extra="standing",
+    compare=(Compare(tuple((label(*BEST, "real", NORMS_CONTROLS_NORM), label(*BEST, c, NORMS_CONTROLS_NORM))
+                           for c in ("hidden", "shuffled")), HELP_METRICS),
+             Against(tuple(label(*BEST, c, NORMS_CONTROLS_NORM) for c in CONTROLS), "learner_help_rate", "random_play")),
+    figures=(Figure("reciprocity_norms_controls.png", metric="learner_help_rate", smooth=5, references=False,
+                    ylabel="learners' help per opportunity"),),
+    notes=("Screened at 2 seeds and the screen's budget after D's screen; its real arm's runs are D's.",))
+
 # ---------------------------------------------------------------------------
 # The LLM norm where it agrees (issue 28): the best condition judged by SmolLM2-135M told stern judging
 # ---------------------------------------------------------------------------
@@ -239,4 +253,4 @@ LLM_SPEC = _llm_experiment("reciprocity_llm", 5, "5 seeds at the screen's budget
                            "arm above the rule arm; seeds 1 and 2 are the screen's runs. Until flat was not run.")
 
 RECIPROCITY_SPECS = (SCREEN, CONTROLS_SCREEN, EMERGENCE, DEFECTOR_SPEC, STABILITY_SCREEN, STABILITY, NORMS_SCREEN,
-                     NORMS_SPEC, LLM_SCREEN, LLM_SPEC)
+                     NORMS_CONTROLS, NORMS_SPEC, LLM_SCREEN, LLM_SPEC)
