@@ -67,9 +67,8 @@ def llm_counters(spec: Experiment, summary: dict, groups: dict[str, list[Path]],
     """The LLM arm's model calls, cache hits and fallbacks (totals since the run last started: their last
     value), and in the targeted game its verdicts on the donors of the run's logged records against the
     rule it was told (:func:`irmarl.ir.llm.agreement.run_agreement`)."""
-    import tomllib
-
     from irmarl.ir.llm.agreement import run_agreement
+    from irmarl.training.run_config import load_run_config
     from irmarl.training.runs import REASONS
 
     for label, runs in groups.items():
@@ -79,9 +78,9 @@ def llm_counters(spec: Experiment, summary: dict, groups: dict[str, list[Path]],
                 for k in ("calls", "cache_hits", "fallbacks", "model_evaluations", "latency_mean_s")}
             agreement = []
             for run in runs:
-                llm = tomllib.loads((run / "config.toml").read_text())["llm"]
+                llm = load_run_config(run / "config.toml").llm
                 if (run / REASONS).is_file():
-                    agreement.append(run_agreement(run / REASONS, llm["threshold"], llm["donor_norm"]))
+                    agreement.append(run_agreement(run / REASONS, llm.threshold, llm.donor_norm))
             if agreement and all(a["donors"] for a in agreement):
                 block["agreement_in_training"] = {
                     "rule": agreement[0]["rule"], "per_run": agreement,

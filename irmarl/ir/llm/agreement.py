@@ -22,7 +22,8 @@ _QUESTION = re.compile(r"Robot helped (\d+) robots? in good standing and (\d+) r
 
 
 def kappa(pred: np.ndarray, truth: np.ndarray, weights: np.ndarray | None = None) -> float:
-    """Cohen's kappa of two binary verdicts (weighted counts); 1 when both are the same constant."""
+    """Cohen's kappa of two binary verdicts (weighted counts); 0 when either is constant and they differ,
+    1 when both are the same constant."""
     pred, truth = np.asarray(pred, bool), np.asarray(truth, bool)
     w = np.ones(pred.shape) if weights is None else np.asarray(weights, float)
     total = w.sum()

@@ -267,8 +267,10 @@ class LLMNorm(Norm):
         # hits those requests would have been. Without the cache every request goes to the model.
         context = (game, num_robots, json.dumps(sorted(extra.items(), key=str), default=str))
         keys = [(*context, r.helped_good, r.helped_bad, r.could_help_good) for r in records]
-        todo = list(dict.fromkeys(k for k in keys if k not in self._donor_memo)) if cfg.cache else keys
-        first = {k: records[keys.index(k)] for k in todo}
+        first: dict[tuple, P.DonorRecord] = {}  # each case's first record (equal cases make equal prompts)
+        for key, record in zip(keys, records):
+            first.setdefault(key, record)
+        todo = [k for k in first if k not in self._donor_memo] if cfg.cache else keys
         raw = np.zeros((len(self._orders), len(todo)))
         free = np.zeros(len(self._orders))
         for k, order in enumerate(self._orders):
