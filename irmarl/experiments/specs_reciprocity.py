@@ -130,6 +130,26 @@ EMERGENCE = Experiment(
                     ylabel="help received per period, good minus bad (piles)",
                     series=tuple((c, tuple(label(d, r, c) for d, r in EMERGENCE_CONDITIONS)) for c in CONTROLS))))
 
+CONTROLS_5_CONDITION = (1, 10)
+"""Where the control screen showed an effect at d <= 1: real above hidden (+0.066 [+0.041, +0.091] at n = 2)."""
+POINT_BELOW = (1, 5)
+"""The goal's condition, where the screen's help fell to 0: A's point below, real only (its 5 seeds ran as the
+LLM arm's rule arm); its hidden and shuffled arms are A's until-flat spec's."""
+CONTROLS_5 = Experiment(
+    name="reciprocity_controls_5seeds",
+    about="Reciprocity controls at d = 1, b/c = 10, 5 seeds: real, hidden and shuffled reputations",
+    arms=(*[arm(*CONTROLS_5_CONDITION, c) for c in CONTROLS], arm(*POINT_BELOW)), seeds=5, steps=SCHEDULE,
+    stop_at=2_000_000, folder="reciprocity", extra="standing",
+    compare=_control_compare((CONTROLS_5_CONDITION,))
+    + (Compare(((label(*CONTROLS_5_CONDITION), label(*POINT_BELOW)),), HELP_METRICS),),
+    figures=(Figure("reciprocity_controls_5seeds.png", metric="learner_help_rate", smooth=5, references=False,
+                    ylabel="learners' help per opportunity"),
+             Figure("reciprocity_controls_5seeds_premium.png", metric="received_premium", smooth=5,
+                    references=False, ylabel="help received per period, good minus bad (piles)")),
+    notes=("Experiment A at 5 seeds where the control screen showed an effect, at the screen's budget (the first "
+           "2 M steps of the 5 M schedule, not until flat); seeds 1 and 2 are the control screen's runs, and the "
+           "point below (d = 1, b/c = 5, real) is the screen's and the LLM arm's rule runs.",))
+
 # ---------------------------------------------------------------------------
 # C. A defector among the best condition's learners
 # ---------------------------------------------------------------------------
@@ -228,6 +248,16 @@ NORMS_CONTROLS = Experiment(
                     ylabel="learners' help per opportunity"),),
     notes=("Screened at 2 seeds and the screen's budget after D's screen; its real arm's runs are D's.",))
 
+NORMS_CONTROLS_5 = Experiment(
+    name="reciprocity_norms_controls_5seeds",
+    about="The best condition under simple standing, 5 seeds: real, shuffled and hidden reputations",
+    arms=NORMS_CONTROLS.arms, seeds=5, steps=SCHEDULE, stop_at=2_000_000, folder="reciprocity", extra="standing",
+    compare=NORMS_CONTROLS.compare,
+    figures=(Figure("reciprocity_norms_controls_5seeds.png", metric="learner_help_rate", smooth=5, references=False,
+                    ylabel="learners' help per opportunity"),),
+    notes=("Simple standing's controls at 5 seeds and the screen's budget (not until flat), because in their screen "
+           "real stood above shuffled on both seeds; seeds 1 and 2 are the screen's runs.",))
+
 # ---------------------------------------------------------------------------
 # The LLM norm where it agrees (issue 28): the best condition judged by SmolLM2-135M told stern judging
 # ---------------------------------------------------------------------------
@@ -252,5 +282,5 @@ LLM_SCREEN = _llm_experiment("reciprocity_llm_screen", 2, "Screened at 2 seeds a
 LLM_SPEC = _llm_experiment("reciprocity_llm", 5, "5 seeds at the screen's budget, because the screen showed the LLM "
                            "arm above the rule arm; seeds 1 and 2 are the screen's runs. Until flat was not run.")
 
-RECIPROCITY_SPECS = (SCREEN, CONTROLS_SCREEN, EMERGENCE, DEFECTOR_SPEC, STABILITY_SCREEN, STABILITY, NORMS_SCREEN,
-                     NORMS_CONTROLS, NORMS_SPEC, LLM_SCREEN, LLM_SPEC)
+RECIPROCITY_SPECS = (SCREEN, CONTROLS_SCREEN, CONTROLS_5, EMERGENCE, DEFECTOR_SPEC, STABILITY_SCREEN, STABILITY,
+                     NORMS_SCREEN, NORMS_CONTROLS, NORMS_CONTROLS_5, NORMS_SPEC, LLM_SCREEN, LLM_SPEC)

@@ -309,7 +309,8 @@ PRINTERS: dict[str, Callable[[dict], dict[str, str]]] = {
     "reciprocity_defector": reciprocity, "reciprocity_stability": reciprocity, "reciprocity_norms": reciprocity,
     "reciprocity_controls": reciprocity, "reciprocity_llm": reciprocity, "reciprocity_llm_screen": reciprocity,
     "reciprocity_stability_screen": reciprocity, "reciprocity_norms_screen": reciprocity,
-    "reciprocity_norms_controls": reciprocity}
+    "reciprocity_norms_controls": reciprocity, "reciprocity_controls_5seeds": reciprocity,
+    "reciprocity_norms_controls_5seeds": reciprocity}
 
 
 def summaries(root: Path, only: Iterable[str] | None = None) -> dict[str, dict]:
