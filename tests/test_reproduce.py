@@ -92,7 +92,7 @@ PLUMBING = {
     "exploiters": ["willis, k=1", "placebo, k=2", "SSG reputation, k=1"],
     "reciprocity_screen": ["d=1, b/c=5, real", "d=0, b/c=5, real"],
     "reciprocity_controls": ["d=1, b/c=10, hidden", "d=2, b/c=10, shuffled"],
-    "reciprocity_controls_5seeds": ["d=1, b/c=10, real", "d=1, b/c=5, real"],
+    "reciprocity_controls_5seeds": ["d=1, b/c=10, real", "d=1, b/c=5, shuffled"],
     "reciprocity_norms_controls_5seeds": ["d=2, b/c=10, hidden, simple_standing"],
     "reciprocity": ["d=1, b/c=5, hidden", "d=1, b/c=5, shuffled"],
     "reciprocity_defector": None,

@@ -133,22 +133,28 @@ EMERGENCE = Experiment(
 CONTROLS_5_CONDITION = (1, 10)
 """Where the control screen showed an effect at d <= 1: real above hidden (+0.066 [+0.041, +0.091] at n = 2)."""
 POINT_BELOW = (1, 5)
-"""The goal's condition, where the screen's help fell to 0: A's point below, real only (its 5 seeds ran as the
-LLM arm's rule arm); its hidden and shuffled arms are A's until-flat spec's."""
+"""The goal's condition, where the screen's help fell to 0: A's point below, with all three controls (its real
+arm is the LLM arm's rule arm; hidden and shuffled were added after the d = 1, b/c = 10 arms had run)."""
+CONTROLS_5_CONDITIONS = (CONTROLS_5_CONDITION, POINT_BELOW)
 CONTROLS_5 = Experiment(
     name="reciprocity_controls_5seeds",
-    about="Reciprocity controls at d = 1, b/c = 10, 5 seeds: real, hidden and shuffled reputations",
-    arms=(*[arm(*CONTROLS_5_CONDITION, c) for c in CONTROLS], arm(*POINT_BELOW)), seeds=5, steps=SCHEDULE,
+    about="Reciprocity controls at d = 1, b/c = 10 and the point below (b/c = 5), 5 seeds: real, hidden, shuffled",
+    arms=tuple(arm(d, r, c) for d, r in CONTROLS_5_CONDITIONS for c in CONTROLS), seeds=5, steps=SCHEDULE,
     stop_at=2_000_000, folder="reciprocity", extra="standing",
-    compare=_control_compare((CONTROLS_5_CONDITION,))
+    compare=_control_compare(CONTROLS_5_CONDITIONS)
     + (Compare(((label(*CONTROLS_5_CONDITION), label(*POINT_BELOW)),), HELP_METRICS),),
     figures=(Figure("reciprocity_controls_5seeds.png", metric="learner_help_rate", smooth=5, references=False,
                     ylabel="learners' help per opportunity"),
+             Figure("reciprocity_controls_5seeds_points.png", kind="points", metric="learner_help_rate",
+                    references=False, xs=tuple(f"d = {d}, b/c = {r}" for d, r in CONTROLS_5_CONDITIONS),
+                    xlabel="condition", ylabel="learners' help per opportunity (final)",
+                    series=tuple((c, tuple(label(d, r, c) for d, r in CONTROLS_5_CONDITIONS)) for c in CONTROLS)),
              Figure("reciprocity_controls_5seeds_premium.png", metric="received_premium", smooth=5,
                     references=False, ylabel="help received per period, good minus bad (piles)")),
-    notes=("Experiment A at 5 seeds where the control screen showed an effect, at the screen's budget (the first "
-           "2 M steps of the 5 M schedule, not until flat); seeds 1 and 2 are the control screen's runs, and the "
-           "point below (d = 1, b/c = 5, real) is the screen's and the LLM arm's rule runs.",))
+    notes=("Experiment A at 5 seeds where the control screen showed an effect (d = 1, b/c = 10) and at the point "
+           "below (d = 1, b/c = 5), at the screen's budget (the first 2 M steps of the 5 M schedule, not until "
+           "flat); its seeds 1 and 2 are the screens' seeds, and the point below's real arm is the LLM arm's rule "
+           "arm.",))
 
 # ---------------------------------------------------------------------------
 # C. A defector among the best condition's learners
@@ -256,7 +262,7 @@ NORMS_CONTROLS_5 = Experiment(
     figures=(Figure("reciprocity_norms_controls_5seeds.png", metric="learner_help_rate", smooth=5, references=False,
                     ylabel="learners' help per opportunity"),),
     notes=("Simple standing's controls at 5 seeds and the screen's budget (not until flat), because in their screen "
-           "real stood above shuffled on both seeds; seeds 1 and 2 are the screen's runs.",))
+           "real stood above shuffled on both seeds; its seeds 1 and 2 are the screen's seeds.",))
 
 # ---------------------------------------------------------------------------
 # The LLM norm where it agrees (issue 28): the best condition judged by SmolLM2-135M told stern judging
