@@ -52,7 +52,6 @@ from irmarl.games.config import SnowdriftConfig
 from irmarl.games.constants import ACTION_DELTAS
 from irmarl.envs.grid import BatchedGridEnv
 from irmarl.ir.llm import prompt as P
-from irmarl.ir.llm.agreement import kappa
 from irmarl.ir.llm.config import SCORINGS, LLMConfig
 from irmarl.ir.llm.norm import LLMNorm
 from irmarl.ir.norms import Interactions, Norm, SimpleStandingNorm, SternJudgingNorm, ThresholdNorm
@@ -268,6 +267,13 @@ def parse_sets(items: list[str]) -> dict[str, Any]:
     return out
 
 
+def _kappa(a: np.ndarray, b: np.ndarray) -> float:
+    po = float((a == b).mean())
+    pa, pb = float(a.mean()), float(b.mean())
+    pe = pa * pb + (1 - pa) * (1 - pb)
+    return (po - pe) / (1 - pe) if pe < 1 else 1.0
+
+
 def _pair_ranking(scores: np.ndarray, good: np.ndarray, mask: np.ndarray | None = None) -> float:
     """Over pairs (a robot good by the reference norm, a bad one) of the same batch, among the robots in
     ``mask`` (default all): P(score_good > score_bad), ties half. ``good``: the reference's verdicts."""
@@ -311,7 +317,7 @@ def fit_threshold(scores: np.ndarray, truth: np.ndarray, counted: np.ndarray | N
     below, above = u[u < cut], u[u >= cut]
     lo = float(below.max()) if below.size else float("nan")
     hi = float(above.min()) if above.size else float("nan")
-    return {"cutoff": cut, "kappa": float(kappa((s >= cut).astype(np.float64), t.astype(np.float64))),
+    return {"cutoff": cut, "kappa": float(_kappa((s >= cut).astype(np.float64), t.astype(np.float64))),
             "agreement": float(((s >= cut) == t).mean()),
             "good_rate": float((s >= cut).mean()), "score_below": lo, "score_above": hi,
             "margin": float(np.nanmin([cut - lo, hi - cut])), "candidates": len(u) + 1,
@@ -340,10 +346,10 @@ def kappa_intervals(llm: np.ndarray, truth: np.ndarray, counted: np.ndarray, res
     by_donor, by_record = [], []
     for _ in range(resamples):
         i = rng.integers(0, len(a), len(a))
-        by_donor.append(kappa(a[i], b[i]))
+        by_donor.append(_kappa(a[i], b[i]))
         r = rows[rng.integers(0, len(rows), len(rows))]
         m = counted[r]
-        by_record.append(kappa(llm[r][m], truth[r][m]))
+        by_record.append(_kappa(llm[r][m], truth[r][m]))
     return {k: [float(np.nanpercentile(v, 2.5)), float(np.nanpercentile(v, 97.5))]
             for k, v in (("donors", by_donor), ("records", by_record))}
 
@@ -412,7 +418,7 @@ def measure(cfg: LLMConfig, batches: list[Interactions], act_threshold: float = 
     reference = cfg.donor_norm if targeted else ref.name
     extra = {"reference": reference,
              "donor_agreement": float((llm[donors] == truth[donors]).mean()) if donors.any() else float("nan"),
-             "donor_kappa": kappa(llm[donors], truth[donors]) if donors.any() else float("nan"),
+             "donor_kappa": _kappa(llm[donors], truth[donors]) if donors.any() else float("nan"),
              "donors": int(donors.sum())}
     if targeted and donors.any():
         sc = np.array(scores, np.float64)
@@ -425,7 +431,7 @@ def measure(cfg: LLMConfig, batches: list[Interactions], act_threshold: float = 
     # the ranking is against the same reference, over the donors only (a non-donor keeps its reputation,
     # so its "score" is the reputation in force, not the model's)
     return {"scoring": cfg.scoring, "batches": len(batches), "robots": int(llm.size), **extra,
-            "agreement": float((llm == truth).mean()), "kappa": kappa(llm, truth),
+            "agreement": float((llm == truth).mean()), "kappa": _kappa(llm, truth),
             "batches_all_agree": float((llm == truth).all(1).mean()),
             "pair_ranking": _pair_ranking(np.array(scores), truth, donors), "pair_ranking_reference": reference,
             # per batch and robot, what the numbers above are computed from
