@@ -82,14 +82,21 @@ def _headline_rows(found: dict[str, dict]) -> list[list[str]]:
         rows.append(["Own-reward learners among d discriminators (screen, real reputations)", budget_of(s),
                      "learners' help per opportunity: " + "; ".join(f"{d}: " + ", ".join(v) for d, v in by_d.items()),
                      "[results](docs/results.md#indirect-reciprocity-with-own-rewards)"])
-    if "reciprocity_controls" in found:
-        s = found["reciprocity_controls"]
+    for name, title in (("reciprocity_controls", "Controls of own-reward learners"),
+                        ("reciprocity_controls_5seeds", "Controls of own-reward learners, 5 seeds"),
+                        ("reciprocity_norms_controls_5seeds", "Controls under simple standing (D), 5 seeds")):
+        if name not in found:
+            continue
+        s = found[name]
         cells = []
-        for real in (a for a in s["arms"] if a.endswith(", real")):
-            cond = real.rsplit(", ", 1)[0]
-            cells.append(f"{cond}: real - hidden {said(find(s, real, cond + ', hidden', 'learner_help_rate'))}, "
-                         f"real - shuffled {said(find(s, real, cond + ', shuffled', 'learner_help_rate'))}")
-        rows.append(["Controls of own-reward learners", budget_of(s), "help per opportunity, " + "; ".join(cells),
+        for real in (a for a in s["arms"] if ", real" in a):
+            hidden, shuffled = (real.replace(", real", f", {c}") for c in ("hidden", "shuffled"))
+            if hidden not in s["arms"]:  # a point without controls (the 5-seed spec's point below)
+                continue
+            cond = real.replace(", real", "")
+            cells.append(f"{cond}: real - hidden {said(find(s, real, hidden, 'learner_help_rate'))}, "
+                         f"real - shuffled {said(find(s, real, shuffled, 'learner_help_rate'))}")
+        rows.append([title, budget_of(s), "help per opportunity, " + "; ".join(cells),
                      "[results](docs/results.md#indirect-reciprocity-with-own-rewards)"])
     if "reciprocity_stability_screen" in found:
         s = found["reciprocity_stability_screen"]
