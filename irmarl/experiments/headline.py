@@ -91,8 +91,6 @@ def _headline_rows(found: dict[str, dict]) -> list[list[str]]:
         cells = []
         for real in (a for a in s["arms"] if ", real" in a):
             hidden, shuffled = (real.replace(", real", f", {c}") for c in ("hidden", "shuffled"))
-            if hidden not in s["arms"]:  # a point without controls (the 5-seed spec's point below)
-                continue
             cond = real.replace(", real", "")
             cells.append(f"{cond}: real - hidden {said(find(s, real, hidden, 'learner_help_rate'))}, "
                          f"real - shuffled {said(find(s, real, shuffled, 'learner_help_rate'))}")

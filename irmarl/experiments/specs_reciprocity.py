@@ -84,29 +84,39 @@ CONTROLS_CONDITIONS = ((1, 10), (2, 10))
 2 M steps (0.07 per opportunity on both seeds; every other one fell to 0), and d = 2, b/c = 10 kept the
 most of all (0.08), so their controls are screened at the screen's budget before 5 seeds are spent (the 2
 cores could not hold experiment A's 5 seeds this round). d = 2 was added after d = 1's controls had run."""
-CONTROLS_SCREEN = Experiment(
-    name="reciprocity_controls",
-    about="Reciprocity controls at b/c = 10: real, hidden and shuffled reputations",
-    arms=tuple(arm(d, r, c) for d, r in CONTROLS_CONDITIONS for c in CONTROLS), seeds=2, steps=SCHEDULE,
-    stop_at=2_000_000, folder="reciprocity", compare=_control_compare(CONTROLS_CONDITIONS), extra="standing",
-    figures=(Figure("reciprocity_controls.png", metric="learner_help_rate", smooth=5, references=False,
-                    ylabel="learners' help per opportunity"),
-             Figure("reciprocity_controls_points.png", kind="points", metric="learner_help_rate", references=False,
-                    xs=tuple(f"d = {d}, b/c = {r}" for d, r in CONTROLS_CONDITIONS), xlabel="condition",
-                    ylabel="learners' help per opportunity (final)",
-                    series=tuple((c, tuple(label(d, r, c) for d, r in CONTROLS_CONDITIONS)) for c in CONTROLS)),
-             Figure("reciprocity_controls_premium.png", metric="received_premium", smooth=5, references=False,
-                    ylabel="help received per period, good minus bad (piles)")),
-    notes=("Experiment A's controls screened at 2 seeds and the screen's budget (the first 2 M steps of the 5 M "
-           "schedule); the real arm's runs are the screen's.",))
+def _controls_experiment(name: str, about: str, conditions: tuple, seeds: int, notes: str,
+                         compare: tuple = ()) -> Experiment:
+    """Real, hidden and shuffled at each (d, b/c) of ``conditions``, at the screen's budget: the curves, the
+    final points and the premium in help received."""
+    return Experiment(
+        name=name, about=about, arms=tuple(arm(d, r, c) for d, r in conditions for c in CONTROLS), seeds=seeds,
+        steps=SCHEDULE, stop_at=2_000_000, folder="reciprocity", compare=_control_compare(conditions) + compare,
+        extra="standing",
+        figures=(Figure(f"{name}.png", metric="learner_help_rate", smooth=5, references=False,
+                        ylabel="learners' help per opportunity"),
+                 Figure(f"{name}_points.png", kind="points", metric="learner_help_rate", references=False,
+                        xs=tuple(f"d = {d}, b/c = {r}" for d, r in conditions), xlabel="condition",
+                        ylabel="learners' help per opportunity (final)",
+                        series=tuple((c, tuple(label(d, r, c) for d, r in conditions)) for c in CONTROLS)),
+                 Figure(f"{name}_premium.png", metric="received_premium", smooth=5, references=False,
+                        ylabel="help received per period, good minus bad (piles)")),
+        notes=(notes,))
+
+
+CONTROLS_SCREEN = _controls_experiment(
+    "reciprocity_controls", "Reciprocity controls at b/c = 10: real, hidden and shuffled reputations",
+    CONTROLS_CONDITIONS, seeds=2,
+    notes="Experiment A's controls screened at 2 seeds and the screen's budget (the first 2 M steps of the 5 M "
+          "schedule); the real arm's runs are the screen's.")
 
 # ---------------------------------------------------------------------------
 # A. Emergence: 5 seeds, all three controls, where the screen showed help and at one point below it
 # ---------------------------------------------------------------------------
 EMERGENCE_CONDITIONS = ((1, 10), (2, 10), (1, 5))
 """(d, b/c) chosen from the screen (docs/results.md says why): the two conditions where help was left at 2 M
-steps, and the goal's d = 1, b/c = 5 as the point below them, where it had fallen to 0. Not run at 5 seeds
-this round: their controls were screened at 2 seeds first (``reciprocity_controls``)."""
+steps, and the goal's d = 1, b/c = 5 as the point below them, where it had fallen to 0. Not run until flat;
+their controls were screened at 2 seeds first (``reciprocity_controls``), then run at 5 seeds x 2 M at d = 1
+(``reciprocity_controls_5seeds``)."""
 BEST = (2, 10)
 """The condition of A that B, C and D build on: the screen's most help (0.08 per opportunity at 2 M steps)."""
 LLM_CONDITION = (1, 5)
@@ -136,25 +146,15 @@ POINT_BELOW = (1, 5)
 """The goal's condition, where the screen's help fell to 0: A's point below, with all three controls (its real
 arm is the LLM arm's rule arm; hidden and shuffled were added after the d = 1, b/c = 10 arms had run)."""
 CONTROLS_5_CONDITIONS = (CONTROLS_5_CONDITION, POINT_BELOW)
-CONTROLS_5 = Experiment(
-    name="reciprocity_controls_5seeds",
-    about="Reciprocity controls at d = 1, b/c = 10 and the point below (b/c = 5), 5 seeds: real, hidden, shuffled",
-    arms=tuple(arm(d, r, c) for d, r in CONTROLS_5_CONDITIONS for c in CONTROLS), seeds=5, steps=SCHEDULE,
-    stop_at=2_000_000, folder="reciprocity", extra="standing",
-    compare=_control_compare(CONTROLS_5_CONDITIONS)
-    + (Compare(((label(*CONTROLS_5_CONDITION), label(*POINT_BELOW)),), HELP_METRICS),),
-    figures=(Figure("reciprocity_controls_5seeds.png", metric="learner_help_rate", smooth=5, references=False,
-                    ylabel="learners' help per opportunity"),
-             Figure("reciprocity_controls_5seeds_points.png", kind="points", metric="learner_help_rate",
-                    references=False, xs=tuple(f"d = {d}, b/c = {r}" for d, r in CONTROLS_5_CONDITIONS),
-                    xlabel="condition", ylabel="learners' help per opportunity (final)",
-                    series=tuple((c, tuple(label(d, r, c) for d, r in CONTROLS_5_CONDITIONS)) for c in CONTROLS)),
-             Figure("reciprocity_controls_5seeds_premium.png", metric="received_premium", smooth=5,
-                    references=False, ylabel="help received per period, good minus bad (piles)")),
-    notes=("Experiment A at 5 seeds where the control screen showed an effect (d = 1, b/c = 10) and at the point "
-           "below (d = 1, b/c = 5), at the screen's budget (the first 2 M steps of the 5 M schedule, not until "
-           "flat); its seeds 1 and 2 are the screens' seeds, and the point below's real arm is the LLM arm's rule "
-           "arm.",))
+CONTROLS_5 = _controls_experiment(
+    "reciprocity_controls_5seeds",
+    "Reciprocity controls at d = 1, b/c = 10 and the point below (b/c = 5), 5 seeds: real, hidden, shuffled",
+    CONTROLS_5_CONDITIONS, seeds=5,
+    compare=(Compare(((label(*CONTROLS_5_CONDITION), label(*POINT_BELOW)),), HELP_METRICS),),
+    notes="Experiment A at 5 seeds where the control screen showed an effect (d = 1, b/c = 10) and at the point "
+          "below (d = 1, b/c = 5), at the screen's budget (the first 2 M steps of the 5 M schedule, not until "
+          "flat); its seeds 1 and 2 are the screens' seeds, and the point below's real arm is the LLM arm's rule "
+          "arm.")
 
 # ---------------------------------------------------------------------------
 # C. A defector among the best condition's learners
