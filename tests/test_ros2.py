@@ -108,6 +108,7 @@ def test_settings_refuse_bad_values():
     assert s.topic("robot_1", "cmd_vel") == "rt/team_a/robot_1/cmd_vel"
     assert DdsSettings().topic("robot_0", "odom") == "rt/robot_0/odom"
     assert 'NetworkInterface name="lo"' in s.config_xml() and "127.0.0.1" in s.config_xml()
+    assert "<SPDPInterval>1s</SPDPInterval>" in s.config_xml()  # a lost first announcement costs 1 s, not the peer
     assert DdsSettings(interface=None).config_xml() is None
     from irmarl.deploy.dds import close_participant, open_participant
 

@@ -53,8 +53,12 @@ class DdsSettings:
         if self.interface == "lo":  # lo has no multicast: discover peers by unicast on 127.0.0.1
             general = ('<General><Interfaces><NetworkInterface name="lo"/></Interfaces>'
                        "<AllowMulticast>false</AllowMulticast></General>")
+            # Cyclone re-sends participant announcements every 30 s by default but prunes an unanswered
+            # unicast peer after 30 s, so one lost first announcement could hide a peer for good; every
+            # second, a lost one costs a second (51 ports x 352 B/s on lo).
             discovery = ("<Discovery><ParticipantIndex>auto</ParticipantIndex>"
                          "<MaxAutoParticipantIndex>50</MaxAutoParticipantIndex>"
+                         "<SPDPInterval>1s</SPDPInterval>"
                          '<Peers><Peer address="127.0.0.1"/></Peers></Discovery>')
         elif self.interface is not None:  # a robot network: Cyclone's multicast discovery on that interface
             general = f'<General><Interfaces><NetworkInterface name="{self.interface}"/></Interfaces></General>'
